@@ -1,0 +1,55 @@
+# Two commands from nothing: `make demo` and `make test`. Every target sets up what it needs.
+#
+#   make setup   create .venv (Python 3.11) and install the three packages in editable mode
+#   make test    lint (ruff, 99 columns) and run the test suite -- what CI runs
+#   make demo    run the main job on the embedded default (see README.md)
+#   make bench   run every benchmark under bench/ and print one table
+#
+# Installing is a no-op when nothing changed: the stamp file records the last install.
+
+PYTHON ?= python3.11
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+BENCH_STAMP := $(VENV)/.installed-bench
+PACKAGES := semantic_perception semantic_nav object_boost
+PKG_FILES := $(foreach p,$(PACKAGES),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
+
+.PHONY: setup test lint demo bench clean
+
+$(PY):
+	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), \
+		f"Python 3.11 is required, {sys.executable} is {sys.version.split()[0]}"'
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): requirements.txt requirements-dev.txt $(PKG_FILES) | $(PY)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-dev.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-build-isolation --no-deps \
+		--config-settings editable_mode=compat \
+		$(foreach p,$(PACKAGES),-e ./$(p))
+	@touch $(STAMP)
+
+$(BENCH_STAMP): requirements-bench.txt $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements-bench.txt
+	@touch $(BENCH_STAMP)
+
+setup: $(STAMP)
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+test: setup
+	$(VENV)/bin/ruff check .
+	$(PY) -m pytest
+
+demo: setup
+	$(VENV)/bin/semantic-perception labels --domain office
+	$(VENV)/bin/semantic-perception labels --domain campus
+
+bench: $(BENCH_STAMP)
+	$(PY) bench/run_all.py
+
+clean:
+	rm -rf $(VENV) build install log .pytest_cache .ruff_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +
+	find . -name '*.egg-info' -type d -prune -exec rm -rf {} +

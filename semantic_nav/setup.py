@@ -1,0 +1,26 @@
+"""ament_python package semantic_nav (colcon build or pip install -e)."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'semantic_nav'
+CONFIG_FILES: list[str] = []
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', CONFIG_FILES),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='Semantic navigation maintainers',
+    maintainer_email='maintainers@semantic-nav.example',
+    description='Semantic grid maps on a GTSAM pose graph and a scheduled semantic planner',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [],
+    },
+)

@@ -1,0 +1,1 @@
+"""Types and helpers shared by all three packages (pure core: no ROS imports)."""

@@ -1,0 +1,133 @@
+"""The place posterior record passed between perception, mapping, planning and object boost.
+
+On the wire it is a ``sensor_msgs/JointState`` (see ``semantic_perception.ros.conversions`` and
+``docs/interfaces.md``); in the cores it is this immutable record.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Tolerance on ``sum(p) == 1`` for a received distribution (float32 round trips, rounding).
+SUM_TOLERANCE = 1e-3
+
+
+class PosteriorError(ValueError):
+    """A probability vector or its labels are malformed."""
+
+
+def check_distribution(values: Sequence[float] | np.ndarray, what: str = 'distribution',
+                       tolerance: float = SUM_TOLERANCE) -> np.ndarray:
+    """Return ``values`` as a float64 array (K,) after checking it is a probability vector.
+
+    Raises PosteriorError naming the first problem: empty, NaN/inf, negative entries, or a sum
+    that differs from 1 by more than ``tolerance``.
+    """
+    p = np.asarray(values, dtype=np.float64)
+    if p.ndim != 1 or p.size == 0:
+        raise PosteriorError(f'{what}: expected a non-empty vector, got shape {p.shape}')
+    if not np.all(np.isfinite(p)):
+        bad = int(np.flatnonzero(~np.isfinite(p))[0])
+        raise PosteriorError(f'{what}: entry {bad} is {p[bad]} (NaN or inf)')
+    if np.any(p < 0):
+        bad = int(np.flatnonzero(p < 0)[0])
+        raise PosteriorError(f'{what}: entry {bad} is negative ({p[bad]:g})')
+    total = float(p.sum())
+    if abs(total - 1.0) > tolerance:
+        raise PosteriorError(f'{what}: sums to {total:.6g}, not 1')
+    return p
+
+
+@dataclass(frozen=True, eq=False)
+class PlacePosterior:
+    """Filtered place distribution for one image.
+
+    Attributes:
+        stamp_ns: time of the image the distribution describes [ns since the epoch, ROS time].
+        frame_id: the camera frame of that image.
+        labels: class names, in the order of ``probabilities``.
+        probabilities: p(x_t | I_0:t), shape (K,), sums to 1 -- the Bayes filter's posterior.
+        likelihood: the per-frame combined likelihood L(I_t | x) normalised over the same
+            labels (paper eq. 2), shape (K,), or None when the sender does not provide it.
+    """
+
+    stamp_ns: int
+    frame_id: str
+    labels: tuple[str, ...]
+    probabilities: np.ndarray
+    likelihood: np.ndarray | None = None
+
+    def __post_init__(self):
+        labels = tuple(self.labels)
+        if len(set(labels)) != len(labels):
+            raise PosteriorError(f'duplicate labels in {labels}')
+        if any(not isinstance(name, str) or not name for name in labels):
+            raise PosteriorError('labels must be non-empty strings')
+        p = check_distribution(self.probabilities, 'probabilities')
+        if p.shape[0] != len(labels):
+            raise PosteriorError(f'{len(labels)} labels but {p.shape[0]} probabilities')
+        p = p.copy()
+        p.setflags(write=False)
+        object.__setattr__(self, 'labels', labels)
+        object.__setattr__(self, 'probabilities', p)
+        if self.likelihood is not None:
+            lik = check_distribution(self.likelihood, 'likelihood')
+            if lik.shape[0] != len(labels):
+                raise PosteriorError(f'{len(labels)} labels but {lik.shape[0]} likelihoods')
+            lik = lik.copy()
+            lik.setflags(write=False)
+            object.__setattr__(self, 'likelihood', lik)
+        if not isinstance(self.stamp_ns, (int, np.integer)) or self.stamp_ns < 0:
+            raise PosteriorError(f'stamp_ns must be a non-negative integer, got {self.stamp_ns!r}')
+        object.__setattr__(self, 'stamp_ns', int(self.stamp_ns))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, PlacePosterior):
+            return NotImplemented
+        same_lik = (self.likelihood is None and other.likelihood is None) or (
+            self.likelihood is not None and other.likelihood is not None
+            and np.array_equal(self.likelihood, other.likelihood))
+        return (self.stamp_ns == other.stamp_ns and self.frame_id == other.frame_id
+                and self.labels == other.labels
+                and np.array_equal(self.probabilities, other.probabilities) and same_lik)
+
+    __hash__ = None  # mutable-looking array fields: not hashable
+
+    @property
+    def map_label(self) -> str:
+        """The maximum-a-posteriori class."""
+        return self.labels[int(np.argmax(self.probabilities))]
+
+    @property
+    def ml_label(self) -> str | None:
+        """The maximum-likelihood class of this frame alone (None without a likelihood)."""
+        if self.likelihood is None:
+            return None
+        return self.labels[int(np.argmax(self.likelihood))]
+
+    def top(self, k: int = 3) -> list[tuple[str, float]]:
+        """The ``k`` most probable classes with their probabilities, best first."""
+        order = np.argsort(-self.probabilities, kind='stable')[:k]
+        return [(self.labels[i], float(self.probabilities[i])) for i in order]
+
+    def aligned_to(self, names: Sequence[str]) -> PlacePosterior:
+        """This posterior with its vectors reordered to ``names``.
+
+        The label sets must be equal as sets: a mapper configured for other classes must not
+        silently drop or invent probability mass. Raises PosteriorError listing the difference.
+        """
+        names = tuple(names)
+        if names == self.labels:
+            return self
+        if set(names) != set(self.labels):
+            missing = sorted(set(names) - set(self.labels))
+            extra = sorted(set(self.labels) - set(names))
+            raise PosteriorError(
+                f'labels differ from the configured set: missing {missing}, unexpected {extra}')
+        order = [self.labels.index(n) for n in names]
+        lik = self.likelihood[order] if self.likelihood is not None else None
+        return PlacePosterior(self.stamp_ns, self.frame_id, names, self.probabilities[order],
+                              lik)

@@ -1,0 +1,70 @@
+"""Message <-> core conversions shared by every node of the project.
+
+Place posterior on the wire: ``sensor_msgs/JointState`` (see docs/interfaces.md for why)
+  * ``header.stamp``    stamp of the image the distribution describes
+  * ``header.frame_id`` camera frame of that image
+  * ``name``            class labels, in the order of the vectors below
+  * ``position``        filtered posterior p(x_t | I_0:t), sums to 1
+  * ``effort``          per-frame combined likelihood L(I_t | x), normalised; empty if not sent
+  * ``velocity``        always empty
+The MAP label also goes out as ``std_msgs/String`` on ``place_label``.
+"""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from semantic_perception.common.posterior import PlacePosterior, PosteriorError
+
+NS_PER_S = 1_000_000_000
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """``builtin_interfaces/Time`` -> integer nanoseconds."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Integer nanoseconds (>= 0) -> ``builtin_interfaces/Time``."""
+    if ns < 0:
+        raise ValueError(f'negative time {ns} ns cannot be a ROS stamp')
+    sec, nanosec = divmod(int(ns), NS_PER_S)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def posterior_to_msg(posterior: PlacePosterior) -> JointState:
+    """Encode a :class:`PlacePosterior` as ``sensor_msgs/JointState``."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(posterior.stamp_ns)
+    msg.header.frame_id = posterior.frame_id
+    msg.name = list(posterior.labels)
+    msg.position = posterior.probabilities.tolist()
+    if posterior.likelihood is not None:
+        msg.effort = posterior.likelihood.tolist()
+    return msg
+
+
+def posterior_from_msg(msg: JointState) -> PlacePosterior:
+    """Decode a ``sensor_msgs/JointState`` place posterior; PosteriorError if malformed."""
+    names = tuple(msg.name)
+    if len(msg.position) != len(names):
+        raise PosteriorError(f'place posterior has {len(names)} names but '
+                             f'{len(msg.position)} probabilities')
+    if len(msg.velocity):
+        raise PosteriorError('place posterior must leave "velocity" empty '
+                             '(is this a real joint state?)')
+    likelihood = None
+    if len(msg.effort):
+        if len(msg.effort) != len(names):
+            raise PosteriorError(f'place posterior has {len(names)} names but '
+                                 f'{len(msg.effort)} likelihood values')
+        likelihood = list(msg.effort)
+    return PlacePosterior(stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=msg.header.frame_id,
+                          labels=names, probabilities=list(msg.position), likelihood=likelihood)
+
+
+def label_to_msg(label: str) -> String:
+    """The MAP label as ``std_msgs/String``."""
+    return String(data=label)

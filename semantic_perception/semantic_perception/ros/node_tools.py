@@ -1,0 +1,161 @@
+"""Helpers every node uses: parameters with descriptors, error accounting, the main loop."""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+_ARRAY_TYPES = {
+    'string_array': Parameter.Type.STRING_ARRAY,
+    'double_array': Parameter.Type.DOUBLE_ARRAY,
+    'integer_array': Parameter.Type.INTEGER_ARRAY,
+}
+
+
+@dataclass(frozen=True)
+class Param:
+    """Declaration of one ROS parameter.
+
+    ``min``/``max`` become an integer or floating-point range in the descriptor (enforced by
+    rclpy on every set); ``choices`` is checked here and listed in the descriptor's
+    constraints. ``array_type`` is needed only for an empty-list default.
+    """
+
+    name: str
+    default: Any
+    description: str
+    min: float | None = None
+    max: float | None = None
+    step: float = 0.0
+    choices: Sequence[str] | None = None
+    read_only: bool = False
+    array_type: str | None = None
+
+
+def _descriptor(p: Param) -> ParameterDescriptor:
+    d = ParameterDescriptor(name=p.name, description=p.description, read_only=p.read_only)
+    constraints = []
+    if p.min is not None or p.max is not None:
+        lo = p.min if p.min is not None else -1e300
+        hi = p.max if p.max is not None else 1e300
+        if isinstance(p.default, bool):
+            raise TypeError(f'parameter {p.name}: a boolean cannot have a range')
+        if isinstance(p.default, int):
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi),
+                                            step=int(p.step))]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                         to_value=float(hi),
+                                                         step=float(p.step))]
+        constraints.append(f'range [{lo:g}, {hi:g}]')
+    if p.choices:
+        constraints.append('one of: ' + ', '.join(p.choices))
+    d.additional_constraints = '; '.join(constraints)
+    return d
+
+
+def declare_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:
+    """Declare ``params`` on ``node`` with descriptors and return their current values.
+
+    Raises ValueError naming the parameter when a value is not one of its ``choices``; rclpy
+    itself raises for out-of-range overrides.
+    """
+    values: dict[str, Any] = {}
+    for p in params:
+        if p.array_type is not None and not p.default:
+            node.declare_parameter(p.name, _ARRAY_TYPES[p.array_type], _descriptor(p))
+            param = node.get_parameter_or(p.name, Parameter(p.name, value=[]))
+            value = list(param.value) if param.value is not None else []
+        else:
+            node.declare_parameter(p.name, p.default, _descriptor(p))
+            value = node.get_parameter(p.name).value
+        if p.choices and value not in p.choices:
+            raise ValueError(f'parameter {p.name!r}: {value!r} is not one of '
+                             f'{", ".join(p.choices)}')
+        values[p.name] = value
+    return values
+
+
+class NodeHealth:
+    """Counts what a node processed and rejected, logs rejections (throttled per kind) and
+    publishes the counts on ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``).
+
+    A node calls :meth:`ok` for every input it used and :meth:`reject` for every input it had to
+    drop; neither raises, so a bad message never stops a node.
+    """
+
+    def __init__(self, node: Node, period_s: float = 2.0, throttle_s: float = 5.0):
+        self._node = node
+        self.counts: Counter[str] = Counter()
+        self.rejected: Counter[str] = Counter()
+        self.last_problem: dict[str, str] = {}
+        self._throttle_s = throttle_s
+        self._last_logged: dict[str, float] = {}
+        self._suppressed: Counter[str] = Counter()
+        self._errors_since_publish = 0
+        self._pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._timer = node.create_timer(period_s, self.publish)
+
+    def ok(self, kind: str = 'processed', n: int = 1) -> None:
+        self.counts[kind] += n
+
+    def reject(self, kind: str, problem: str) -> None:
+        """Count and log (at most once per ``throttle_s`` per kind) a dropped input."""
+        self.rejected[kind] += 1
+        self.last_problem[kind] = problem
+        self._errors_since_publish += 1
+        now = time.monotonic()
+        last = self._last_logged.get(kind)
+        if last is None or now - last >= self._throttle_s:
+            extra = f' (+{self._suppressed[kind]} more since last report)' \
+                if self._suppressed[kind] else ''
+            self._node.get_logger().warning(
+                f'{kind}: {problem} [{self.rejected[kind]} rejected so far]{extra}')
+            self._last_logged[kind] = now
+            self._suppressed[kind] = 0
+        else:
+            self._suppressed[kind] += 1
+
+    def status(self) -> DiagnosticStatus:
+        level = DiagnosticStatus.WARN if self._errors_since_publish else DiagnosticStatus.OK
+        rejected_total = sum(self.rejected.values())
+        message = 'ok' if not self._errors_since_publish else \
+            f'{self._errors_since_publish} inputs rejected recently'
+        values = [KeyValue(key=k, value=str(v)) for k, v in sorted(self.counts.items())]
+        values += [KeyValue(key=f'rejected/{k}', value=str(v))
+                   for k, v in sorted(self.rejected.items())]
+        values.append(KeyValue(key='rejected/total', value=str(rejected_total)))
+        return DiagnosticStatus(level=level, name=self._node.get_fully_qualified_name(),
+                                message=message, hardware_id='', values=values)
+
+    def publish(self) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.status = [self.status()]
+        self._pub.publish(msg)
+        self._errors_since_publish = 0
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
+    """The Jazzy ``main()`` pattern: init, spin until Ctrl-C or shutdown, clean up."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
