@@ -21,6 +21,8 @@ setup(
     description='Semantic grid maps on a GTSAM pose graph and a scheduled semantic planner',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'semantic-nav = semantic_nav.cli:main',
+        ],
     },
 )

@@ -1,0 +1,66 @@
+"""``semantic-nav`` command line: parses arguments and calls the pure core.
+
+Sub-commands:
+  map-info MAP    summarise a saved semantic map (classes, size, labelled area per class)
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from semantic_nav.map_files import MapFileError, load_semantic_map
+from semantic_nav.semantic_map import UNKNOWN, SemanticMap
+
+
+def format_map_info(smap: SemanticMap) -> str:
+    g = smap.geometry
+    cell_area = g.resolution ** 2
+    state = smap.occupancy_state()
+    lines = [f'grid {g.width}×{g.height} cells at {g.resolution:g} m/cell, origin '
+             f'({g.origin_x:g}, {g.origin_y:g}) in {g.frame_id!r}',
+             f'free {np.count_nonzero(state == 0) * cell_area:.1f} m², occupied '
+             f'{np.count_nonzero(state == 100) * cell_area:.1f} m², unknown '
+             f'{np.count_nonzero(state == -1) * cell_area:.1f} m²']
+    labels = smap.label_map()
+    if len(smap.labels):
+        lines.append(f'{len(smap.labels)} classes (label threshold {smap.label_threshold:g}):')
+        for k, name in enumerate(smap.labels.names):
+            area = np.count_nonzero(labels == k) * cell_area
+            lines.append(f'  {name:<20} prior {smap.labels.prior[k]:.3f}  labelled {area:8.1f} m²')
+        lines.append(f'  {"(no label)":<20}               '
+                     f'{np.count_nonzero((labels == UNKNOWN) & (state == 0)) * cell_area:8.1f} m²'
+                     ' of free space')
+    else:
+        lines.append('no semantic layers (occupancy-only map)')
+    return '\n'.join(lines)
+
+
+def _cmd_map_info(args: argparse.Namespace) -> int:
+    print(format_map_info(load_semantic_map(args.map)))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='semantic-nav', description='Semantic mapping, planning and replay on recorded data.')
+    sub = parser.add_subparsers(dest='command', required=True)
+    info = sub.add_parser('map-info', help='summarise a saved semantic map')
+    info.add_argument('map', help='NAME.semantic.yaml, a map_server NAME.yaml, or DIR/NAME')
+    info.set_defaults(func=_cmd_map_info)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (MapFileError, FileNotFoundError) as exc:
+        print(f'semantic-nav: error: {exc}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())
