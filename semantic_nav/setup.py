@@ -3,7 +3,7 @@
 from setuptools import find_packages, setup
 
 PACKAGE = 'semantic_nav'
-CONFIG_FILES: list[str] = []
+CONFIG_FILES = ['../config/demo_world.yaml']
 
 setup(
     name=PACKAGE,

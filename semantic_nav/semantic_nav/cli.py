@@ -2,6 +2,7 @@
 
 Sub-commands:
   map-info MAP    summarise a saved semantic map (classes, size, labelled area per class)
+  demo-world OUT  generate the simulated office-floor recording of `make demo`
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import numpy as np
 
 from semantic_nav.map_files import MapFileError, load_semantic_map
 from semantic_nav.semantic_map import UNKNOWN, SemanticMap
+from semantic_perception.common.config import ConfigError
 
 
 def format_map_info(smap: SemanticMap) -> str:
@@ -43,6 +45,21 @@ def _cmd_map_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_demo_world(args: argparse.Namespace) -> int:
+    from semantic_nav.demo_world.world import generate, load_demo_world_config
+
+    overrides = {}
+    if args.seed is not None:
+        overrides['seed'] = args.seed
+    if args.duration is not None:
+        overrides['duration'] = args.duration
+    world = generate(args.out, load_demo_world_config(args.config, **overrides))
+    print(f'wrote {world.bag} ({world.scans} scans, {world.frames} camera frames, '
+          f'{world.length_m:.0f} m driven) and ground truth in {world.ground_truth}')
+    print(f'simulated classifier (not a CNN): per-frame ML accuracy {world.ml_accuracy:.1%}')
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='semantic-nav', description='Semantic mapping, planning and replay on recorded data.')
@@ -50,6 +67,13 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser('map-info', help='summarise a saved semantic map')
     info.add_argument('map', help='NAME.semantic.yaml, a map_server NAME.yaml, or DIR/NAME')
     info.set_defaults(func=_cmd_map_info)
+
+    demo = sub.add_parser('demo-world', help='generate the simulated office-floor recording')
+    demo.add_argument('out', help='output directory (replaced): OUT/bag, OUT/ground_truth')
+    demo.add_argument('--config', help='demo world YAML (default: config/demo_world.yaml)')
+    demo.add_argument('--seed', type=int, help='override the seed')
+    demo.add_argument('--duration', type=float, help='override the duration [s]')
+    demo.set_defaults(func=_cmd_demo_world)
     return parser
 
 
@@ -57,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (MapFileError, FileNotFoundError) as exc:
+    except (MapFileError, ConfigError, FileNotFoundError) as exc:
         print(f'semantic-nav: error: {exc}', file=sys.stderr)
         return 2
 

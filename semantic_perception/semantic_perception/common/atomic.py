@@ -28,6 +28,11 @@ def atomic_write(path: str | os.PathLike, mode: str = 'wb',
     directory.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=directory)
     try:
+        # mkstemp creates 0600; a saved map or report should be readable like any file
+        try:
+            os.fchmod(fd, os.stat(path).st_mode & 0o7777)
+        except FileNotFoundError:
+            os.fchmod(fd, 0o644)
         if mode == 'w':
             handle = os.fdopen(fd, 'w', encoding=encoding or 'utf-8', newline='')
         else:
