@@ -77,6 +77,22 @@ def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def pose2d_from_position_quaternion(x: float, y: float, qx: float, qy: float, qz: float,
+                                    qw: float) -> Pose2D:
+    """Planar pose from a 3-D position and orientation (z, roll and pitch dropped).
+
+    Raises ValueError for NaN/inf values or a zero quaternion (the quaternion is normalised).
+    """
+    values = (x, y, qx, qy, qz, qw)
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError('pose contains NaN or inf')
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if norm < 1e-6:
+        raise ValueError('pose orientation is a zero quaternion')
+    return Pose2D(float(x), float(y),
+                  yaw_from_quaternion(qx / norm, qy / norm, qz / norm, qw / norm))
+
+
 def quaternion_from_yaw(theta: float) -> tuple[float, float, float, float]:
     """(x, y, z, w) of a rotation by ``theta`` [rad] about z."""
     return (0.0, 0.0, math.sin(theta / 2.0), math.cos(theta / 2.0))

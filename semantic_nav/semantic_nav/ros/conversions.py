@@ -15,7 +15,12 @@ from geometry_msgs.msg import Pose, PoseStamped, Quaternion
 from nav_msgs.msg import OccupancyGrid, Path
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from semantic_nav.geometry import Pose2D, quaternion_from_yaw, yaw_from_quaternion
+from semantic_nav.geometry import (
+    Pose2D,
+    pose2d_from_position_quaternion,
+    quaternion_from_yaw,
+    yaw_from_quaternion,
+)
 from semantic_nav.semantic_map import (
     GridGeometry,
     MapLabels,
@@ -44,14 +49,11 @@ class MessageError(ValueError):
 def pose2d_from_msg(pose: Pose) -> Pose2D:
     """``geometry_msgs/Pose`` -> Pose2D (yaw from the quaternion; z, roll, pitch dropped)."""
     q = pose.orientation
-    values = (pose.position.x, pose.position.y, q.x, q.y, q.z, q.w)
-    if not all(math.isfinite(v) for v in values):
-        raise MessageError('pose contains NaN or inf')
-    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
-    if norm < 1e-6:
-        raise MessageError('pose orientation is a zero quaternion')
-    return Pose2D(pose.position.x, pose.position.y,
-                  yaw_from_quaternion(q.x / norm, q.y / norm, q.z / norm, q.w / norm))
+    try:
+        return pose2d_from_position_quaternion(pose.position.x, pose.position.y, q.x, q.y, q.z,
+                                               q.w)
+    except ValueError as exc:
+        raise MessageError(str(exc)) from exc
 
 
 def pose2d_to_msg(pose: Pose2D) -> Pose:

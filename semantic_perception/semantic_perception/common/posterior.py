@@ -131,3 +131,26 @@ class PlacePosterior:
         lik = self.likelihood[order] if self.likelihood is not None else None
         return PlacePosterior(self.stamp_ns, self.frame_id, names, self.probabilities[order],
                               lik)
+
+
+def posterior_from_joint_state(stamp_ns: int, frame_id: str, names, position, velocity,
+                               effort) -> PlacePosterior:
+    """Decode the fields of a place-posterior ``sensor_msgs/JointState`` (see
+    docs/interfaces.md). Works on any message object with those fields (rclpy messages in the
+    nodes, rosbags messages in the replay); PosteriorError if malformed."""
+    names = tuple(names)
+    if len(position) != len(names):
+        raise PosteriorError(f'place posterior has {len(names)} names but '
+                             f'{len(position)} probabilities')
+    if len(velocity):
+        raise PosteriorError('place posterior must leave "velocity" empty '
+                             '(is this a real joint state?)')
+    likelihood = None
+    if len(effort):
+        if len(effort) != len(names):
+            raise PosteriorError(f'place posterior has {len(names)} names but '
+                                 f'{len(effort)} likelihood values')
+        likelihood = np.asarray(effort, dtype=np.float64)
+    return PlacePosterior(stamp_ns=stamp_ns, frame_id=frame_id, labels=names,
+                          probabilities=np.asarray(position, dtype=np.float64),
+                          likelihood=likelihood)

@@ -16,7 +16,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from semantic_perception.common.posterior import PlacePosterior, PosteriorError
+from semantic_perception.common.posterior import PlacePosterior, posterior_from_joint_state
 
 NS_PER_S = 1_000_000_000
 
@@ -48,21 +48,8 @@ def posterior_to_msg(posterior: PlacePosterior) -> JointState:
 
 def posterior_from_msg(msg: JointState) -> PlacePosterior:
     """Decode a ``sensor_msgs/JointState`` place posterior; PosteriorError if malformed."""
-    names = tuple(msg.name)
-    if len(msg.position) != len(names):
-        raise PosteriorError(f'place posterior has {len(names)} names but '
-                             f'{len(msg.position)} probabilities')
-    if len(msg.velocity):
-        raise PosteriorError('place posterior must leave "velocity" empty '
-                             '(is this a real joint state?)')
-    likelihood = None
-    if len(msg.effort):
-        if len(msg.effort) != len(names):
-            raise PosteriorError(f'place posterior has {len(names)} names but '
-                                 f'{len(msg.effort)} likelihood values')
-        likelihood = list(msg.effort)
-    return PlacePosterior(stamp_ns=stamp_to_ns(msg.header.stamp), frame_id=msg.header.frame_id,
-                          labels=names, probabilities=list(msg.position), likelihood=likelihood)
+    return posterior_from_joint_state(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                                      msg.name, msg.position, msg.velocity, msg.effort)
 
 
 def label_to_msg(label: str) -> String:
