@@ -3,12 +3,13 @@
 from setuptools import find_packages, setup
 
 PACKAGE = 'object_boost'
-CONFIG_FILES: list[str] = []
+CONFIG_FILES = ['../config/object_boost.yaml']
 
 setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    package_data={PACKAGE: ['data/*', 'data/*/*']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
@@ -21,6 +22,9 @@ setup(
     description='Object classifications boosted by NYU Depth V2 place priors',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'object-boost = object_boost.cli:main',
+            'object_booster = object_boost.ros.object_booster:main',
+        ],
     },
 )

@@ -1,0 +1,231 @@
+"""The object classifier interface, its checks, and the factory that loads real weights.
+
+The detector talks to a classifier only through :class:`ObjectClassifier`: a ``categories``
+list (the 1000 ImageNet ILSVRC-2012 synsets of ``synset_words.txt``, in output order) and a
+batched ``predict(crops)`` returning one probability row per crop. Preprocessing (resize to the
+network input, channel order, mean) is the classifier's business, because it depends on the
+weights' convention.
+
+:func:`load_classifier` builds the real one from a :class:`ClassifierSpec`. The AlexNet network
+definitions, weight loaders and preprocessing are the perception package's (issue 3) and are
+not duplicated here; until they are wired in (:func:`_build_alexnet`), the factory refuses with
+:class:`ClassifierUnavailable` -- it never substitutes a stand-in. See docs/object_boost.md,
+"Wiring the AlexNet loaders".
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from semantic_perception.categories import CategoryList, load_category_file, parse_category_text
+
+#: The class axis of every object prior: ILSVRC-2012, as AlexNet / CaffeNet order it.
+IMAGENET_CLASSES = 1000
+FORMATS = ('auto', 'torchvision', 'caffe')
+DEVICES = ('cpu', 'cuda')
+#: Tolerance on each probability row's sum.
+ROW_SUM_TOLERANCE = 1e-3
+_MEAN_VALUES = re.compile(r'^\s*[-+0-9.eE]+\s*,\s*[-+0-9.eE]+\s*,\s*[-+0-9.eE]+\s*$')
+
+
+class ClassifierError(ValueError):
+    """A classifier, its categories or its output are unusable; the message says why."""
+
+
+class ClassifierUnavailable(RuntimeError):
+    """No classifier can be built from the configuration (no weights, or no loader)."""
+
+
+@runtime_checkable
+class ObjectClassifier(Protocol):
+    """What the detector needs from an object classifier."""
+
+    categories: CategoryList
+    """Output names: ImageNet wnids (``n01440764``, ...) in output order."""
+
+    def predict(self, crops: Sequence[np.ndarray]) -> np.ndarray:
+        """Class probabilities for RGB uint8 crops of shape (h, w, 3) (any size >= 1 px).
+
+        Returns (len(crops), len(categories)) float, each row summing to 1.
+        """
+        ...
+
+
+@lru_cache(maxsize=1)
+def imagenet_categories() -> CategoryList:
+    """The shipped ``synset_words.txt`` (1000 ImageNet synsets, AlexNet output order)."""
+    ref = resources.files('object_boost') / 'data' / 'imagenet' / 'synset_words.txt'
+    return parse_category_text(ref.read_text(encoding='utf-8'), '<shipped synset_words.txt>')
+
+
+def check_categories(categories: CategoryList, expected: CategoryList | None = None) -> None:
+    """Refuse a category list that is not the ImageNet-1000 synset list in output order.
+
+    The object priors are defined over those synsets; a Places or 1001-class list would
+    silently pair priors with the wrong outputs.
+    """
+    expected = expected or imagenet_categories()
+    if len(categories) != len(expected):
+        raise ClassifierError(
+            f'classifier has {len(categories)} categories ({categories.source}); the object '
+            f'priors need the {len(expected)} ImageNet classes of synset_words.txt (wrong '
+            'weights or category file?)')
+    if tuple(categories.names) != tuple(expected.names):
+        diff = next(i for i, (a, b) in enumerate(zip(categories.names, expected.names))
+                    if a != b)
+        raise ClassifierError(
+            f'classifier category {diff} is {categories.names[diff]!r} but synset_words.txt has '
+            f'{expected.names[diff]!r} there; the categories must be the ImageNet synsets in '
+            f'AlexNet output order ({categories.source})')
+
+
+def check_crops(crops: Sequence[np.ndarray]) -> None:
+    """Every crop must be a non-empty (h, w, 3) uint8 array."""
+    for i, crop in enumerate(crops):
+        crop = np.asarray(crop)
+        if crop.ndim != 3 or crop.shape[2] != 3 or crop.dtype != np.uint8:
+            raise ClassifierError(f'crop {i}: expected (h, w, 3) uint8 RGB, got '
+                                  f'{crop.dtype} {crop.shape}')
+        if crop.shape[0] == 0 or crop.shape[1] == 0:
+            raise ClassifierError(f'crop {i}: zero-size crop {crop.shape[1]}x{crop.shape[0]}')
+
+
+def check_probabilities(probabilities: np.ndarray, rows: int, columns: int,
+                        what: str = 'classifier output') -> np.ndarray:
+    """Validate (rows, columns) probabilities; returns them as float64."""
+    p = np.asarray(probabilities, dtype=np.float64)
+    if p.shape != (rows, columns):
+        raise ClassifierError(f'{what}: expected shape ({rows}, {columns}), got {p.shape}')
+    if not np.all(np.isfinite(p)):
+        raise ClassifierError(f'{what}: contains NaN or inf')
+    if np.any(p < 0):
+        raise ClassifierError(f'{what}: contains negative probabilities')
+    sums = p.sum(axis=1)
+    bad = np.flatnonzero(np.abs(sums - 1.0) > ROW_SUM_TOLERANCE)
+    if bad.size:
+        raise ClassifierError(f'{what}: row {int(bad[0])} sums to {sums[bad[0]]:.6g}, not 1 '
+                              '(softmax output expected)')
+    return p
+
+
+def classify_crops(classifier: ObjectClassifier, crops: Sequence[np.ndarray],
+                   batch_size: int = 100) -> np.ndarray:
+    """Run ``classifier`` on ``crops`` in batches; returns checked (N, C) float64."""
+    if batch_size < 1:
+        raise ValueError(f'batch_size must be >= 1, got {batch_size}')
+    check_crops(crops)
+    columns = len(classifier.categories)
+    if not crops:
+        return np.zeros((0, columns))
+    parts = []
+    for start in range(0, len(crops), batch_size):
+        batch = list(crops[start:start + batch_size])
+        parts.append(check_probabilities(classifier.predict(batch), len(batch), columns))
+    return np.concatenate(parts)
+
+
+@dataclass(frozen=True)
+class ClassifierSpec:
+    """How to build the object classifier (``classifier`` section of object_boost.yaml,
+    ``--weights/--format/--prototxt/--categories/--mean/--device`` on the CLI).
+
+    Attributes:
+        weights: ``alexnet-owt-*.pth`` (torchvision layout) or
+            ``bvlc_reference_caffenet.caffemodel``; None = not configured.
+        format: ``auto`` (from the file name), ``torchvision`` or ``caffe``.
+        prototxt: Caffe deploy ``.prototxt`` when the ``.caffemodel`` needs one.
+        categories: category file (default: the shipped ``synset_words.txt``).
+        mean: ``''`` = the weights' convention (torchvision: ImageNet mean/std; Caffe: the
+            BVLC per-channel BGR mean), ``'B,G,R'`` values (0-255), or a ``.binaryproto`` file.
+        device: ``cpu`` or ``cuda``.
+        batch_size: crops per forward pass.
+    """
+
+    weights: Path | None = None
+    format: str = 'auto'
+    prototxt: Path | None = None
+    categories: Path | None = None
+    mean: str = ''
+    device: str = 'cpu'
+    batch_size: int = 50
+
+    def __post_init__(self):
+        if self.format not in FORMATS:
+            raise ValueError(f'classifier format must be one of {", ".join(FORMATS)}, '
+                             f'got {self.format!r}')
+        if self.device not in DEVICES:
+            raise ValueError(f'classifier device must be one of {", ".join(DEVICES)}, '
+                             f'got {self.device!r}')
+        if self.batch_size < 1:
+            raise ValueError(f'classifier batch_size must be >= 1, got {self.batch_size}')
+        if self.mean and not _MEAN_VALUES.match(self.mean) and \
+                not self.mean.endswith('.binaryproto'):
+            raise ValueError(f'classifier mean must be empty, "B,G,R" or a .binaryproto file, '
+                             f'got {self.mean!r}')
+
+    def resolved_format(self) -> str:
+        """``torchvision`` or ``caffe``: ``format``, or guessed from the weights' suffix."""
+        if self.format != 'auto':
+            return self.format
+        name = self.weights.name if self.weights is not None else ''
+        if name.endswith('.caffemodel'):
+            return 'caffe'
+        if name.endswith(('.pth', '.pt', '.pth.tar')):
+            return 'torchvision'
+        raise ClassifierUnavailable(
+            f'cannot tell the format of {self.weights} from its name; set format to '
+            'torchvision (alexnet-owt-*.pth) or caffe (.caffemodel)')
+
+
+NO_WEIGHTS_MESSAGE = (
+    'no object classifier weights configured: give an ImageNet AlexNet file with --weights '
+    '(CLI) or the weights parameter (node): torchvision\'s alexnet-owt-*.pth or BVLC\'s '
+    'bvlc_reference_caffenet.caffemodel (with --prototxt). No weights ship with this project.')
+
+
+def load_classifier(spec: ClassifierSpec) -> ObjectClassifier:
+    """Build the ImageNet AlexNet classifier described by ``spec``.
+
+    Raises ClassifierUnavailable when no weights are configured or they cannot be loaded in
+    this build, ClassifierError when the files are unusable (missing, wrong class count).
+    """
+    if spec.weights is None or not str(spec.weights):
+        raise ClassifierUnavailable(NO_WEIGHTS_MESSAGE)
+    if not spec.weights.is_file():
+        raise ClassifierError(f'{spec.weights}: weights file not found')
+    fmt = spec.resolved_format()
+    if fmt == 'caffe' and spec.prototxt is not None and not spec.prototxt.is_file():
+        raise ClassifierError(f'{spec.prototxt}: prototxt file not found')
+    if spec.mean.endswith('.binaryproto') and not Path(spec.mean).is_file():
+        raise ClassifierError(f'{spec.mean}: mean file not found')
+    categories = load_category_file(spec.categories) if spec.categories is not None \
+        else imagenet_categories()
+    check_categories(categories)
+    classifier = _build_alexnet(spec, fmt, categories)
+    check_categories(classifier.categories)
+    return classifier
+
+
+def _build_alexnet(spec: ClassifierSpec, fmt: str, categories: CategoryList
+                   ) -> ObjectClassifier:
+    """WIRING POINT (issue 3): return the perception package's ImageNet AlexNet.
+
+    To do once semantic_perception's network and loader code lands: load ``spec.weights`` with
+    its torchvision (``fmt == 'torchvision'``) or Caffe (``'caffe'``, with ``spec.prototxt``)
+    loader, take the preprocessing for those weights (``spec.mean`` overriding the mean), run it
+    on ``spec.device``, and wrap it so that ``predict(crops)`` returns the softmax over the
+    1000 outputs and ``categories`` is ``categories``. A loader error about the class count
+    must surface as ClassifierError.
+    """
+    raise ClassifierUnavailable(
+        f'{spec.weights}: loading ImageNet AlexNet weights ({fmt}) needs the perception '
+        'package\'s network and weight loaders (issue 3), which are not wired into '
+        'object_boost yet; see docs/object_boost.md, "Wiring the AlexNet loaders"')

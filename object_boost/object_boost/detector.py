@@ -1,0 +1,191 @@
+"""The object-boost pipeline: proposals -> crops -> batched classifier -> eq. (6) boost.
+
+:class:`ObjectBooster` is what the node and the ``object-boost detect`` CLI run; it has no ROS
+dependency. Boxes may come from :func:`object_boost.proposals.propose` or from any external
+detector.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from object_boost.boost import boost, top_k
+from object_boost.classifier import (
+    ClassifierError,
+    ObjectClassifier,
+    check_categories,
+    classify_crops,
+)
+from object_boost.config import DetectionSettings
+from object_boost.priors import MODES, PlacePriors
+from object_boost.proposals import ProposalError, ProposalSettings, as_rgb, propose
+from semantic_perception.categories import CategoryList
+from semantic_perception.common.posterior import PlacePosterior
+
+
+@dataclass(frozen=True)
+class TopK:
+    """Best classes per box: indices into the categories (N, k) and probabilities (N, k)."""
+
+    before: np.ndarray
+    before_p: np.ndarray
+    after: np.ndarray
+    after_p: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Detections:
+    """Classified (and possibly boosted) boxes of one image.
+
+    Attributes:
+        boxes: (N, 4) float64 ``x0, y0, x1, y1`` in image pixels (x1, y1 exclusive).
+        proposal_scores: (N,) proposal score (NaN for boxes given from outside).
+        before: (N, C) p(c | pi), the classifier's output.
+        after: (N, C) p(c | pi, place) -- equal to ``before`` when not boosted.
+        categories: the C classes (ImageNet wnids and descriptions).
+        place: the place the prior came from (``kitchen``; ``soft:kitchen`` for the
+            marginalised prior, named after its MAP place), None when not boosted.
+    """
+
+    boxes: np.ndarray
+    proposal_scores: np.ndarray
+    before: np.ndarray
+    after: np.ndarray
+    categories: CategoryList
+    place: str | None = None
+
+    def __len__(self) -> int:
+        return int(self.boxes.shape[0])
+
+    @property
+    def boosted(self) -> bool:
+        return self.place is not None
+
+    def top(self, k: int = 5) -> TopK:
+        if not len(self):
+            empty = np.zeros((0, k), np.int64)
+            return TopK(empty, np.zeros((0, k)), empty, np.zeros((0, k)))
+        bi, bp = top_k(self.before, k)
+        ai, ap = top_k(self.after, k)
+        return TopK(bi, bp, ai, ap)
+
+    def label(self, index: int) -> str:
+        """Short name of category ``index`` (first synonym of its description)."""
+        return self.categories.descriptions[index].split(',')[0]
+
+
+def check_boxes(boxes: np.ndarray | Sequence[Sequence[float]], width: int,
+                height: int) -> np.ndarray:
+    """Boxes from outside: (N, 4) finite ``x0, y0, x1, y1``, clipped to the image; a box with
+    no area inside the image is an error naming it."""
+    b = np.asarray(boxes, dtype=np.float64)
+    if b.size == 0:
+        return np.zeros((0, 4))
+    if b.ndim != 2 or b.shape[1] != 4:
+        raise ProposalError(f'boxes must have shape (N, 4) [x0, y0, x1, y1], got {b.shape}')
+    if not np.all(np.isfinite(b)):
+        raise ProposalError('boxes contain NaN or inf')
+    clipped = np.clip(b, 0, [width, height, width, height])
+    empty = np.flatnonzero((clipped[:, 2] - clipped[:, 0] < 1) |
+                           (clipped[:, 3] - clipped[:, 1] < 1))
+    if empty.size:
+        i = int(empty[0])
+        raise ProposalError(f'box {i} {b[i].tolist()} has zero size inside the '
+                            f'{width}x{height} image')
+    return clipped
+
+
+def crop_boxes(image: np.ndarray, boxes: np.ndarray, context: float = 0.0
+               ) -> list[np.ndarray]:
+    """RGB crops of ``boxes`` (in pixels), each widened by ``context`` × its size per side
+    and clipped to the image. Every crop has at least 1 × 1 pixel."""
+    height, width = image.shape[:2]
+    crops = []
+    for x0, y0, x1, y1 in np.asarray(boxes, dtype=np.float64):
+        mx, my = context * (x1 - x0), context * (y1 - y0)
+        a = min(max(0, math.floor(x0 - mx)), width - 1)
+        b = min(max(0, math.floor(y0 - my)), height - 1)
+        c = max(min(width, math.ceil(x1 + mx)), a + 1)
+        d = max(min(height, math.ceil(y1 + my)), b + 1)
+        crops.append(np.ascontiguousarray(image[b:d, a:c]))
+    return crops
+
+
+class ObjectBooster:
+    """Detect, classify and boost objects in RGB images.
+
+    Args:
+        classifier: an :class:`ObjectClassifier` over the ImageNet-1000 synsets.
+        priors: object priors of the domain's places (same category order as the classifier).
+        proposals: proposal settings.
+        detections: top-k and crop context.
+        batch_size: crops per ``classifier.predict`` call.
+        mode: ``map`` (eq. 6) or ``soft``.
+    """
+
+    def __init__(self, classifier: ObjectClassifier, priors: PlacePriors,
+                 proposals: ProposalSettings | None = None,
+                 detections: DetectionSettings | None = None, batch_size: int = 50,
+                 mode: str = 'map'):
+        check_categories(classifier.categories)
+        if tuple(classifier.categories.names) != tuple(priors.categories):
+            raise ClassifierError('the object priors and the classifier disagree on the '
+                                  'category order')
+        if mode not in MODES:
+            raise ValueError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
+        self.classifier = classifier
+        self.priors = priors
+        self.proposals = proposals or ProposalSettings()
+        self.detections = detections or DetectionSettings()
+        self.batch_size = int(batch_size)
+        self.mode = mode
+
+    @property
+    def categories(self) -> CategoryList:
+        return self.classifier.categories
+
+    def classify(self, image: np.ndarray, boxes: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(boxes (N, 4), proposal scores (N,), p(c | pi) (N, C)) for an RGB uint8 image;
+        proposals are generated unless ``boxes`` are given."""
+        rgb = as_rgb(image)
+        height, width = rgb.shape[:2]
+        if boxes is None:
+            found = propose(rgb, self.proposals)
+            boxes, scores = found.boxes, found.scores
+        else:
+            boxes = check_boxes(boxes, width, height)
+            scores = np.full(len(boxes), np.nan)
+        crops = crop_boxes(rgb, boxes, self.detections.context)
+        return boxes, scores, classify_crops(self.classifier, crops, self.batch_size)
+
+    def prior_for(self, place: str | None = None, posterior: PlacePosterior | None = None,
+                  mode: str | None = None) -> tuple[np.ndarray, str] | None:
+        """The object prior for a known place, or for a place posterior; None for neither."""
+        if place is not None and posterior is not None:
+            raise ValueError('give a place or a posterior, not both')
+        if place is not None:
+            return self.priors.row(place), place
+        if posterior is not None:
+            return self.priors.prior(posterior.labels, posterior.probabilities,
+                                     mode or self.mode)
+        return None
+
+    def detect(self, image: np.ndarray, place: str | None = None,
+               posterior: PlacePosterior | None = None, boxes: np.ndarray | None = None,
+               mode: str | None = None) -> Detections:
+        """Classify the objects in ``image`` and boost them by ``place`` or ``posterior``.
+
+        The prior is computed before the image is processed, so a missing prior fails fast.
+        Without either, the result is unboosted (``after`` equals ``before``).
+        """
+        prior = self.prior_for(place, posterior, mode)
+        found, scores, before = self.classify(image, boxes)
+        if prior is None:
+            return Detections(found, scores, before, before, self.categories, None)
+        after = boost(before, prior[0]) if len(before) else before
+        return Detections(found, scores, before, after, self.categories, prior[1])
