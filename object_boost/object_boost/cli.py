@@ -58,13 +58,18 @@ _ERRORS = (ConfigError, CategoryFileError, FileNotFoundError, NyuDataError, Mapp
 
 # -- shared setup -----------------------------------------------------------------------------
 
+def _table(args: argparse.Namespace):
+    """(config, prior table, default probability) from the common options."""
+    config = load_object_boost_config(args.config)
+    table = load_prior_table(args.table or config.priors.table)
+    default = args.default_probability or config.priors.default_probability
+    return config, table, default
+
+
 def _context(args: argparse.Namespace):
     """(config, label set, prior table, place priors) from the common options."""
-    config = load_object_boost_config(args.config)
+    config, table, default = _table(args)
     labels = load_label_set(args.places, args.domain)
-    table_path = args.table or config.priors.table
-    table = load_prior_table(table_path)
-    default = args.default_probability or config.priors.default_probability
     priors = build_place_priors(table, config.place_scenes(labels), imagenet_categories().names,
                                 default)
     return config, labels, table, priors
@@ -171,9 +176,9 @@ def _scene_rows(table: ObjectPriorTable, scenes: list[str], all_classes: bool, t
 
 
 def _cmd_priors_show(args: argparse.Namespace) -> int:
-    config, labels, table, priors = _context(args)
     names = imagenet_categories().names
     if args.scene:
+        _, table, default = _table(args)
         scenes = list(dict.fromkeys(s for s in args.scene))
         unit = 'of images' if table.statistic == 'presence' else 'of pixels'
         rows = _scene_rows(table, scenes, args.all_classes, args.top)
@@ -185,7 +190,7 @@ def _cmd_priors_show(args: argparse.Namespace) -> int:
             nyu = ', '.join(f'{c} {v:.0%}' for c, v in classes) or '(no labelled images)'
             if images:
                 q = table.imagenet_distribution([scene], names)
-                p = (1 - len(names) * priors.default) * q + priors.default
+                p = (1 - len(names) * default) * q + default
                 order = np.argsort(-p, kind='stable')[:args.top]
                 inet = ', '.join(f'{_name(i)} {p[i]:.3f}' for i in order)
             else:
@@ -196,6 +201,7 @@ def _cmd_priors_show(args: argparse.Namespace) -> int:
                 print(f'{scene} ({images} labelled images)\n  NYU:      {nyu}\n'
                       f'  ImageNet: {inet}')
         return 0
+    _, labels, _, priors = _context(args)
     places = args.place or list(priors.labels)
     if args.markdown:
         print('| place | NYU scene types | top ImageNet classes, p(c \\| place) |')

@@ -1,0 +1,100 @@
+"""EdgeBoxes-style proposals on generated scenes whose objects are known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from object_boost_fakes import make_scene
+
+from object_boost.proposals import (
+    ProposalError,
+    ProposalSettings,
+    box_iou,
+    candidate_boxes,
+    edge_groups,
+    edge_map,
+    non_max_suppression,
+    propose,
+)
+
+
+def test_proposals_find_the_objects_of_generated_scenes():
+    found = total = 0
+    for seed in range(6):
+        image, objects = make_scene(seed)
+        proposals = propose(image)
+        assert 0 < len(proposals) <= 100
+        for obj in objects:
+            total += 1
+            found += box_iou(obj, proposals.boxes).max() >= 0.7
+    assert found / total >= 0.8, f'recall at IoU 0.7: {found}/{total}'
+
+
+def test_boxes_are_in_the_image_sorted_and_not_duplicated():
+    image, _ = make_scene(3, width=500, height=300)
+    p = propose(image, ProposalSettings(max_boxes=40))
+    assert len(p) == 40
+    assert np.all(p.boxes[:, :2] >= 0) and np.all(p.boxes[:, 2] <= 500)
+    assert np.all(p.boxes[:, 3] <= 300)
+    assert np.all(p.boxes[:, 2] > p.boxes[:, 0]) and np.all(p.boxes[:, 3] > p.boxes[:, 1])
+    assert np.all(np.diff(p.scores) <= 0)
+    for i in range(len(p)):
+        others = np.delete(p.boxes, i, axis=0)
+        assert box_iou(p.boxes[i], others).max() <= 0.75 + 1e-9
+
+
+def test_a_box_enclosing_a_contour_beats_one_cutting_through_it():
+    image = np.full((120, 160, 3), 128, np.uint8)
+    image[40:80, 50:110] = (20, 200, 30)
+    p = propose(image, ProposalSettings(max_boxes=5))
+    assert box_iou(np.array([50, 40, 110, 80.0]), p.boxes[:1])[0] >= 0.7
+
+
+def test_flat_and_small_images():
+    assert len(propose(np.full((50, 60, 3), 77, np.uint8))) == 0
+    grey, _ = make_scene(1, width=200, height=150)
+    assert len(propose(grey[:, :, 0])) > 0  # single-channel input is replicated
+    assert len(propose(np.zeros((3, 2, 3), np.uint8))) == 0
+
+
+@pytest.mark.parametrize('image, problem', [
+    (np.zeros((0, 10, 3), np.uint8), 'zero-size image'),
+    (np.zeros((10, 10, 4), np.uint8), 'expected'),
+    (np.zeros((10, 10, 3), np.float32), 'uint8'),
+])
+def test_bad_images_are_refused(image, problem):
+    with pytest.raises(ProposalError, match=problem):
+        propose(image)
+
+
+def test_settings_are_validated():
+    with pytest.raises(ValueError, match='beta'):
+        ProposalSettings(beta=0)
+    with pytest.raises(ValueError, match='candidates >= refine >= max_boxes'):
+        ProposalSettings(max_boxes=500)
+
+
+def test_edge_groups_link_pieces_of_one_contour():
+    image = np.full((60, 80, 3), 100, np.uint8)
+    image[20:40, 20:60] = 220
+    mag, theta = edge_map(image)
+    groups = edge_groups(mag, theta)
+    assert len(groups) >= 4  # a rectangle turns by pi/2 at each corner
+    assert len(groups.pairs) and np.all(groups.affinity > 0) and np.all(groups.affinity <= 1)
+    # every edge pixel belongs to exactly one group whose box contains it
+    ys, xs = np.nonzero(mag)
+    ids = groups.labels[ys, xs] - 1
+    assert np.all(ids >= 0)
+    b = groups.bbox[ids]
+    assert np.all((b[:, 0] <= xs) & (xs <= b[:, 2]) & (b[:, 1] <= ys) & (ys <= b[:, 3]))
+
+
+def test_candidate_grid_and_nms():
+    s = ProposalSettings()
+    boxes = candidate_boxes(100, 80, s)
+    assert boxes.min() >= 0 and boxes[:, 2].max() <= 100 and boxes[:, 3].max() <= 80
+    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    assert area.min() >= s.min_box_area * 100 * 80
+    b = np.array([[0, 0, 10, 10], [1, 0, 11, 10], [20, 20, 30, 30]], float)
+    assert non_max_suppression(b, np.array([0.9, 0.8, 0.7]), 0.5, 10).tolist() == [0, 2]
+    assert non_max_suppression(b, np.array([0.9, 0.8, 0.7]), 0.5, 1).tolist() == [0]
