@@ -1,6 +1,6 @@
-"""Generated stand-ins for the object-boost tests: a classifier with known confusions and
-synthetic scenes. Nothing here is a real network; it exists so that the pipeline around the
-classifier can be tested exactly.
+"""Generated stand-ins for the object-boost tests: a classifier with known confusions (and,
+re-exported, the synthetic scenes of object_boost.synthetic). Nothing here is a real network;
+it exists so that the pipeline around the classifier can be tested exactly.
 """
 
 from __future__ import annotations
@@ -11,6 +11,9 @@ import cv2
 import numpy as np
 
 from object_boost.classifier import imagenet_categories
+from object_boost.synthetic import make_scene
+
+__all__ = ['FakeClassifier', 'make_scene', 'palette_colour']
 
 # ImageNet wnids used by the tests (names as in synset_words.txt).
 REFRIGERATOR = 'n04070727'
@@ -93,34 +96,3 @@ class FakeClassifier:
         h, w = size
         base = np.array(self.palette[wnid], dtype=np.float64)
         return np.clip(base + rng.normal(0, 4, (h, w, 3)), 0, 255).astype(np.uint8)
-
-
-def make_scene(seed: int = 0, width: int = 640, height: int = 480, count: int = 4,
-               colours: Sequence[tuple[int, int, int]] | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """A synthetic RGB scene: a shaded, noisy background with ``count`` filled rectangles and
-    ellipses that do not touch. Returns (image (H, W, 3) uint8, boxes (count, 4))."""
-    rng = np.random.default_rng(seed)
-    xx = np.mgrid[0:height, 0:width][1]
-    img = rng.uniform(60, 190, 3)[None, None, :] + (xx / width * 30)[..., None]
-    img = img + rng.normal(0, 6, (height, width, 3))
-    boxes: list[np.ndarray] = []
-    for i in range(count):
-        for _ in range(1000):
-            bw = int(rng.integers(width // 10, width // 3))
-            bh = int(rng.integers(height // 8, height * 3 // 8))
-            x0, y0 = int(rng.integers(0, width - bw)), int(rng.integers(0, height - bh))
-            box = np.array([x0, y0, x0 + bw, y0 + bh])
-            if all(box[2] + 10 < o[0] or o[2] + 10 < box[0] or box[3] + 10 < o[1]
-                   or o[3] + 10 < box[1] for o in boxes):
-                break
-        else:
-            raise RuntimeError('scene too crowded')
-        colour = list(colours[i]) if colours is not None else rng.uniform(0, 255, 3).tolist()
-        if i % 2:
-            cv2.rectangle(img, (x0, y0), (x0 + bw - 1, y0 + bh - 1), colour, -1)
-        else:
-            cv2.ellipse(img, ((x0 + bw / 2, y0 + bh / 2), (float(bw), float(bh)), 0), colour,
-                        -1)
-        boxes.append(box)
-    return np.clip(img, 0, 255).astype(np.uint8), np.array(boxes, dtype=np.float64)

@@ -48,12 +48,14 @@ def test_boost_rejects_mismatched_or_zero_priors():
         boost(p, np.array([0.5, np.nan, 0.5]))
 
 
-def test_top_k_is_sorted_and_breaks_ties_by_index():
-    p = np.array([[0.1, 0.4, 0.1, 0.4],
-                  [0.7, 0.1, 0.1, 0.1]])
+def test_top_k_is_sorted_and_orders_ties_by_index():
+    p = np.array([[0.1, 0.4, 0.2, 0.4],
+                  [0.7, 0.05, 0.2, 0.05]])
     idx, val = top_k(p, 3)
-    assert idx.tolist() == [[1, 3, 0], [0, 1, 2]]
-    np.testing.assert_allclose(val, [[0.4, 0.4, 0.1], [0.7, 0.1, 0.1]])
+    assert idx.tolist() == [[1, 3, 2], [0, 2, 1]]  # ties in index order, also at the cut
+    big, _ = top_k(np.tile(p, (1, 5)), 17)  # the sorting path gives the same order
+    assert big[0, :3].tolist() == [1, 3, 5]
+    np.testing.assert_allclose(val, [[0.4, 0.4, 0.2], [0.7, 0.2, 0.05]])
     idx, _ = top_k(p, 10)  # capped at the number of classes
     assert idx.shape == (2, 4)
 

@@ -9,7 +9,24 @@ place posterior, sum_x p(c | x) p(x | I) (see :meth:`object_boost.priors.PlacePr
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
+
+#: Up to this k, top_k uses repeated argmax instead of sorting.
+_ARGMAX_K = 16
+_local = threading.local()
+
+
+def _scratch(shape: tuple[int, ...]) -> np.ndarray:
+    """A per-thread float64 work array of ``shape``, reused between calls: a fresh 800 kB
+    array per call costs more in page faults (glibc returns freed blocks of that size to the
+    OS) than the top-k search itself."""
+    size = int(np.prod(shape))
+    buf = getattr(_local, 'buffer', None)
+    if buf is None or buf.size < size:
+        buf = _local.buffer = np.empty(size, dtype=np.float64)
+    return buf[:size].reshape(shape)
 
 
 def boost(probabilities: np.ndarray, prior: np.ndarray) -> np.ndarray:
@@ -30,25 +47,36 @@ def boost(probabilities: np.ndarray, prior: np.ndarray) -> np.ndarray:
         raise ValueError('the object prior must be finite and > 0 everywhere')
     out = p * q
     total = out.sum(axis=1, keepdims=True)
-    # A row is all zero only if p was; leave such a row unchanged rather than divide by 0.
-    return np.divide(out, total, out=p.copy(), where=total > 0)
+    empty = total[:, 0] <= 0
+    if empty.any():  # only an all-zero row of p; leave it as it was rather than divide by 0
+        total[empty] = 1.0
+    out /= total
+    return out
 
 
 def top_k(probabilities: np.ndarray, k: int = 5) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` best classes per row: (indices (N, k) int64, values (N, k)), best first.
 
-    Within the k, equal values keep the lower class index first. ``k`` is capped at the
+    Equal values are ordered by class index, also at the k-th place. ``k`` is capped at the
     number of classes.
     """
     p = np.asarray(probabilities)
+    if p.ndim != 2:
+        raise ValueError(f'expected (N, C) probabilities, got shape {p.shape}')
     k = min(int(k), p.shape[1])
     if k < 1:
         raise ValueError('k must be >= 1')
-    if k < p.shape[1]:
-        part = np.argpartition(-p, k - 1, axis=1)[:, :k]
+    if k <= _ARGMAX_K:
+        # k passes of a vectorised argmax beat a partition of every row for small k
+        # (argmax returns the first maximum, hence the index order of ties).
+        work = _scratch(p.shape)
+        np.copyto(work, p)
+        rows = np.arange(p.shape[0])
+        idx = np.empty((p.shape[0], k), dtype=np.int64)
+        for j in range(k):
+            best = work.argmax(axis=1)
+            idx[:, j] = best
+            work[rows, best] = -np.inf
     else:
-        part = np.broadcast_to(np.arange(p.shape[1]), p.shape).copy()
-    vals = np.take_along_axis(p, part, axis=1)
-    order = np.lexsort((part, -vals), axis=1)
-    idx = np.take_along_axis(part, order, axis=1)
-    return idx.astype(np.int64), np.take_along_axis(p, idx, axis=1)
+        idx = np.argsort(-p, axis=1, kind='stable')[:, :k]
+    return idx, np.take_along_axis(p, idx, axis=1)
