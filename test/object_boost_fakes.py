@@ -13,7 +13,7 @@ import numpy as np
 from object_boost.classifier import imagenet_categories
 from object_boost.synthetic import make_scene
 
-__all__ = ['FakeClassifier', 'make_scene', 'palette_colour']
+__all__ = ['FakeClassifier', 'make_scene', 'office_priors', 'palette_colour']
 
 # ImageNet wnids used by the tests (names as in synset_words.txt).
 REFRIGERATOR = 'n04070727'
@@ -96,3 +96,15 @@ class FakeClassifier:
         h, w = size
         base = np.array(self.palette[wnid], dtype=np.float64)
         return np.clip(base + rng.normal(0, 4, (h, w, 3)), 0, 255).astype(np.uint8)
+
+
+def office_priors(default: float | None = None):
+    """Object priors of the office domain from the shipped table and config."""
+    from object_boost.config import load_object_boost_config
+    from object_boost.priors import build_place_priors, load_prior_table
+    from semantic_perception.common.labels import load_label_set
+    config = load_object_boost_config()
+    return build_place_priors(load_prior_table(),
+                              config.place_scenes(load_label_set(domain='office')),
+                              imagenet_categories().names,
+                              default or config.priors.default_probability)

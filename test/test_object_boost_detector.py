@@ -12,6 +12,7 @@ from object_boost_fakes import (
     WASHBASIN,
     FakeClassifier,
     make_scene,
+    office_priors,
 )
 
 from object_boost.annotate import annotate
@@ -23,21 +24,16 @@ from object_boost.classifier import (
     imagenet_categories,
     load_classifier,
 )
-from object_boost.config import load_object_boost_config
 from object_boost.detector import ObjectBooster, check_boxes, crop_boxes
-from object_boost.priors import MissingPriorError, build_place_priors, load_prior_table
+from object_boost.priors import MissingPriorError
 from object_boost.proposals import ProposalError, box_iou
 from semantic_perception.categories import parse_category_text
-from semantic_perception.common.labels import load_label_set
 from semantic_perception.common.posterior import PlacePosterior
 
 
 @pytest.fixture(scope='module')
 def priors():
-    config = load_object_boost_config()
-    return build_place_priors(load_prior_table(),
-                              config.place_scenes(load_label_set(domain='office')),
-                              imagenet_categories().names, config.priors.default_probability)
+    return office_priors()
 
 
 @pytest.fixture

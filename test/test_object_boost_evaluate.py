@@ -16,11 +16,11 @@ from object_boost_fakes import (
     TIGER,
     WASHBASIN,
     FakeClassifier,
+    office_priors,
 )
 
 from object_boost.classifier import classify_crops, imagenet_categories
 from object_boost.cli import main
-from object_boost.config import load_object_boost_config
 from object_boost.evaluate import (
     DatasetError,
     evaluate,
@@ -30,7 +30,6 @@ from object_boost.evaluate import (
     read_crop,
     save_scores,
 )
-from object_boost.priors import build_place_priors, load_prior_table
 from semantic_perception.common.labels import load_label_set
 
 CONFUSIONS = {**KITCHEN_CONFUSIONS,
@@ -62,10 +61,7 @@ LAYOUT = {
 
 @pytest.fixture(scope='module')
 def priors():
-    config = load_object_boost_config()
-    return build_place_priors(load_prior_table(),
-                              config.place_scenes(load_label_set(domain='office')),
-                              imagenet_categories().names, config.priors.default_probability)
+    return office_priors()
 
 
 @pytest.fixture

@@ -143,7 +143,7 @@ def test_node_publishes_boosted_detections_and_survives_bad_input(ros_context):
     from object_boost.ros.conversions import detections_from_msg
     from object_boost.ros.object_booster import ObjectBoosterNode
     from semantic_perception.common.posterior import PlacePosterior
-    from semantic_perception.ros.conversions import posterior_to_msg
+    from semantic_perception.ros.conversions import posterior_to_msg, stamp_to_ns
 
     fake = FakeClassifier(KITCHEN_CONFUSIONS)
     objects = [REFRIGERATOR, MICROWAVE, COFFEE_MUG]
@@ -175,11 +175,14 @@ def test_node_publishes_boosted_detections_and_survives_bad_input(ros_context):
 
         assert spin_until(executor, lambda: node.health.counts['place_posterior'] > 0,
                           each=lambda: post_pub.publish(posterior_to_msg(kitchen)))
-        detections.clear()
-        assert spin_until(executor, lambda: bool(detections),
-                          each=lambda: image_pub.publish(_image_msg(image, stamp, 'bgr8')))
-        msg = detections[-1]
-        assert msg.header.frame_id == 'camera' and msg.header.stamp.sec == stamp // 10**9
+        boosted_stamp = stamp + 10**8  # images are told apart by their stamps
+
+        def arrived(stamp_ns):
+            return lambda: any(stamp_to_ns(m.header.stamp) == stamp_ns for m in detections)
+        assert spin_until(executor, arrived(boosted_stamp), each=lambda: image_pub.publish(
+            _image_msg(image, boosted_stamp, 'bgr8')))
+        msg = next(m for m in detections if stamp_to_ns(m.header.stamp) == boosted_stamp)
+        assert msg.header.frame_id == 'camera'
         rec = detections_from_msg(msg)
         assert 0 < len(rec) <= 30 and rec['boosted'].all()
         cats = imagenet_categories()
@@ -206,11 +209,11 @@ def test_node_publishes_boosted_detections_and_survives_bad_input(ros_context):
         assert spin_until(executor, lambda: node.health.rejected['bad_posterior'] > 0,
                           each=lambda: post_pub.publish(nan))
         # a posterior older than max_posterior_age_s is not applied
-        detections.clear()
         late = stamp + 5 * 10**9
-        assert spin_until(executor, lambda: bool(detections),
+        assert spin_until(executor, arrived(late),
                           each=lambda: image_pub.publish(_image_msg(image, late)))
-        assert not detections_from_msg(detections[-1])['boosted'].any()
+        msg = next(m for m in detections if stamp_to_ns(m.header.stamp) == late)
+        assert not detections_from_msg(msg)['boosted'].any()
         assert node.health.counts['images'] >= 3
     finally:
         executor.shutdown()

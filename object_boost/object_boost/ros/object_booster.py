@@ -64,6 +64,12 @@ STARTUP_ERRORS = (ClassifierUnavailable, ClassifierError, ConfigError, PriorTabl
                   MissingPriorError, CategoryFileError, FileNotFoundError, ValueError)
 
 
+#: Input errors -> the NodeHealth kind they are counted under (the node keeps running).
+_REJECTIONS = ((ImageConversionError, 'bad_image'), (ProposalError, 'bad_image'),
+               (PosteriorError, 'bad_posterior'), (MissingPriorError, 'missing_prior'),
+               (ClassifierError, 'classifier'))
+
+
 def _path(value: str) -> Path | None:
     return Path(value) if value else None
 
@@ -161,15 +167,16 @@ class ObjectBoosterNode(Node):
                 self._annotated_boxes = int(p.value)
         return SetParametersResult(successful=True)
 
+    def _reject(self, exc: Exception) -> None:
+        kind = next(k for t, k in _REJECTIONS if isinstance(exc, t))
+        self.health.reject(kind, str(exc))
+
     def _on_posterior(self, msg: JointState) -> None:
         try:
             posterior = posterior_from_msg(msg)
             self._booster.priors.prior(posterior.labels, posterior.probabilities, 'map')
-        except PosteriorError as exc:
-            self.health.reject('bad_posterior', str(exc))
-            return
-        except MissingPriorError as exc:
-            self.health.reject('missing_prior', str(exc))
+        except (PosteriorError, MissingPriorError) as exc:
+            self._reject(exc)
             return
         self._posterior = posterior
         self.health.ok('place_posterior')
@@ -186,20 +193,10 @@ class ObjectBoosterNode(Node):
         start = time.perf_counter()
         try:
             rgb = rgb_from_image_msg(msg)
-        except ImageConversionError as exc:
-            self.health.reject('bad_image', str(exc))
-            return
-        posterior = self._current_posterior(stamp_to_ns(msg.header.stamp))
-        try:
+            posterior = self._current_posterior(stamp_to_ns(msg.header.stamp))
             result = self._booster.detect(rgb, posterior=posterior, mode=self._mode)
-        except ProposalError as exc:
-            self.health.reject('bad_image', str(exc))
-            return
-        except ClassifierError as exc:
-            self.health.reject('classifier', str(exc))
-            return
-        except MissingPriorError as exc:
-            self.health.reject('missing_prior', str(exc))
+        except tuple(t for t, _ in _REJECTIONS) as exc:
+            self._reject(exc)
             return
         self._detections_pub.publish(detections_to_msg(result, self._top_k, msg.header))
         if self._annotated_boxes > 0:
