@@ -27,7 +27,7 @@ from object_boost.evaluate import (
     find_crops,
     label_index,
     load_scores,
-    read_crop,
+    read_image,
     save_scores,
 )
 from semantic_perception.common.labels import load_label_set
@@ -75,7 +75,7 @@ def test_boosting_raises_accuracy_where_the_prior_is_informative(dataset, priors
     cats = imagenet_categories()
     crops = find_crops(root, cats, load_label_set(domain='office').names)
     assert len(crops) == 18
-    probs = classify_crops(fake, [read_crop(c.path) for c in crops])
+    probs = classify_crops(fake, [read_image(c.path) for c in crops])
     result = evaluate(crops, probs, priors, k=5)
     kitchen = result.per_place['kitchen']
     # every kitchen object is confused with an out-of-place class by the classifier ...
@@ -97,7 +97,7 @@ def test_the_wrong_place_does_not_help(dataset, priors):
     cats = imagenet_categories()
     crops = [c for c in find_crops(root, cats) if c.place == 'kitchen']
     relabelled = [type(c)(c.path, c.relative, c.label, 'lobby') for c in crops]
-    probs = classify_crops(fake, [read_crop(c.path) for c in crops])
+    probs = classify_crops(fake, [read_image(c.path) for c in crops])
     assert evaluate(relabelled, probs, priors).overall.top1_after < 1.0
 
 
@@ -124,14 +124,14 @@ def test_dataset_errors(tmp_path):
     bad = tmp_path / 'bad.png'
     bad.write_bytes(b'not an image')
     with pytest.raises(DatasetError, match='not a readable image'):
-        read_crop(bad)
+        read_image(bad)
 
 
 def test_scores_file_round_trip_and_checks(dataset, tmp_path):
     fake, root = dataset
     cats = imagenet_categories()
     crops = find_crops(root, cats)
-    probs = classify_crops(fake, [read_crop(c.path) for c in crops])
+    probs = classify_crops(fake, [read_image(c.path) for c in crops])
     path = tmp_path / 'scores.npz'
     save_scores(path, [c.relative for c in crops][::-1], probs[::-1], cats)
     np.testing.assert_allclose(load_scores(path, crops, cats), probs, atol=1e-7)
@@ -152,7 +152,7 @@ def test_evaluate_cli_with_a_scores_file(dataset, tmp_path, capsys):
     fake, root = dataset
     cats = imagenet_categories()
     crops = find_crops(root, cats)
-    probs = classify_crops(fake, [read_crop(c.path) for c in crops])
+    probs = classify_crops(fake, [read_image(c.path) for c in crops])
     scores = tmp_path / 'scores.npz'
     save_scores(scores, [c.relative for c in crops], probs, cats)
     out = tmp_path / 'eval.json'

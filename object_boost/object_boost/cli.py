@@ -277,7 +277,7 @@ def _parse_posterior(text: str) -> PlacePosterior:
 
 def _cmd_detect(args: argparse.Namespace) -> int:
     from object_boost.detector import ObjectBooster
-    from object_boost.evaluate import read_crop
+    from object_boost.evaluate import read_image
 
     config, labels, _, priors = _context(args)
     if args.place is not None:
@@ -292,7 +292,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     booster = ObjectBooster(classifier, priors, proposals, config.detections,
                             batch_size=args.batch_size or config.classifier.batch_size,
                             mode=args.mode or config.priors.mode)
-    image = read_crop(args.image)
+    image = read_image(args.image)
     boxes = _read_boxes(args.boxes) if args.boxes else None
     posterior = _parse_posterior(args.posterior) if args.posterior else None
     result = booster.detect(image, place=args.place, posterior=posterior, boxes=boxes)
@@ -351,7 +351,7 @@ def detections_json(result, k: int = 5) -> dict:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from object_boost.classifier import classify_crops
-    from object_boost.evaluate import evaluate, find_crops, load_scores, read_crop
+    from object_boost.evaluate import evaluate, find_crops, load_scores, read_image
 
     config, labels, _, priors = _context(args)
     categories = imagenet_categories()
@@ -365,7 +365,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         parts = []
         for start in range(0, len(crops), batch):
             chunk = crops[start:start + batch]
-            parts.append(classify_crops(classifier, [read_crop(c.path) for c in chunk], batch))
+            parts.append(classify_crops(classifier, [read_image(c.path) for c in chunk], batch))
             progress.update(len(chunk))
         progress.close()
         probabilities = np.concatenate(parts)

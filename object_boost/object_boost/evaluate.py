@@ -85,7 +85,7 @@ def find_crops(root: str | os.PathLike, categories: CategoryList,
     return out
 
 
-def read_crop(path: str | os.PathLike) -> np.ndarray:
+def read_image(path: str | os.PathLike) -> np.ndarray:
     """An image file as RGB uint8 (H, W, 3); DatasetError if unreadable or empty."""
     import cv2
 
