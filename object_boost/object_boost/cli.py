@@ -62,7 +62,8 @@ def _table(args: argparse.Namespace):
     """(config, prior table, default probability) from the common options."""
     config = load_object_boost_config(args.config)
     table = load_prior_table(args.table or config.priors.table)
-    default = args.default_probability or config.priors.default_probability
+    default = args.default_probability if args.default_probability is not None \
+        else config.priors.default_probability
     return config, table, default
 
 
@@ -284,11 +285,8 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         priors.index(args.place)  # a missing prior fails before the weights are loaded
     classifier = load_classifier(_classifier_spec(args, config.classifier))
     proposals = config.proposals
-    if args.max_boxes:
-        from dataclasses import replace
-        proposals = replace(proposals, max_boxes=args.max_boxes,
-                            refine=max(proposals.refine, args.max_boxes),
-                            candidates=max(proposals.candidates, args.max_boxes))
+    if args.max_boxes is not None:
+        proposals = proposals.with_max_boxes(args.max_boxes)
     booster = ObjectBooster(classifier, priors, proposals, config.detections,
                             batch_size=args.batch_size or config.classifier.batch_size,
                             mode=args.mode or config.priors.mode)

@@ -30,7 +30,7 @@ boundary-straddling penalty, inner-box subtraction, perimeter normalisation.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -92,6 +92,12 @@ class ProposalSettings:
         for ok, problem in checks:
             if not ok:
                 raise ValueError(f'proposal settings: {problem}')
+
+    def with_max_boxes(self, max_boxes: int) -> ProposalSettings:
+        """A copy returning ``max_boxes`` boxes (``refine`` and ``candidates`` raised to match
+        if needed)."""
+        return replace(self, max_boxes=max_boxes, refine=max(self.refine, max_boxes),
+                       candidates=max(self.candidates, max_boxes))
 
 
 @dataclass(frozen=True, eq=False)

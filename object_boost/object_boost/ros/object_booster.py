@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from rclpy.node import Node
@@ -136,9 +135,7 @@ class ObjectBoosterNode(Node):
                 mean=values['mean'], device=values['device'],
                 batch_size=values['batch_size']))
         max_boxes = values['max_boxes']
-        proposals = replace(config.proposals, max_boxes=max_boxes,
-                            refine=max(config.proposals.refine, max_boxes),
-                            candidates=max(config.proposals.candidates, max_boxes))
+        proposals = config.proposals.with_max_boxes(max_boxes)
         self._booster = ObjectBooster(classifier, priors, proposals, config.detections,
                                       values['batch_size'], self._mode)
         self._posterior: PlacePosterior | None = None
