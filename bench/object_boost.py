@@ -41,13 +41,14 @@ class StandInClassifier:
 
     def __init__(self, categories, seed: int = 0):
         self.categories = categories
-        self._w = np.random.default_rng(seed).normal(0, 0.01, (3 * 29 * 29, 1000))
+        self._w = np.random.default_rng(seed).normal(0, 0.01, (3 * 15 * 15, 1000)).astype(
+            np.float32)
 
     def predict(self, crops):
         import cv2
         batch = np.stack([cv2.resize(c, (227, 227), interpolation=cv2.INTER_LINEAR)
                           for c in crops]).astype(np.float32)
-        logits = batch[:, ::8, ::8, :].reshape(len(crops), -1) @ self._w
+        logits = (batch[:, ::16, ::16, :].reshape(len(crops), -1) @ self._w).astype(np.float64)
         logits -= logits.max(axis=1, keepdims=True)
         e = np.exp(logits)
         return e / e.sum(axis=1, keepdims=True)
