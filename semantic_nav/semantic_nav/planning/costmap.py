@@ -1,0 +1,153 @@
+"""From a semantic map and a cost profile to the planner's grid of cost factors.
+
+Per cell (occupancy decides first, then the label):
+
+=========================  ===============================================================
+occupied                   lethal (``np.inf``)
+within the robot radius    lethal (distance from cell centre to the nearest occupied cell
+of an occupied cell        centre ≤ ``robot_radius``)
+unknown (never observed)   ``profile.unknown`` (``lethal`` by default)
+free, labelled class k     ``profile.factor(k)`` (``other_labels`` for classes it omits)
+free, no confident label   ``profile.unlabelled``
+=========================  ===============================================================
+
+and inside the inflation band (``robot_radius`` < d ≤ ``inflation.radius``) the penalty
+``max_penalty · exp(−cost_scaling_factor · (d − robot_radius))`` is added to finite factors.
+Only occupied cells are inflated (like Nav2's inflation layer, which inflates lethal cells, not
+unknown space or keep-out labels).
+
+:func:`factors_to_mask` turns a factor grid into the 0–100 ``nav_msgs/OccupancyGrid`` values of
+the ``semantic_costmap`` topic, a Nav2 costmap filter mask (the keepout filter maps mask 0..100
+linearly onto costs 0..254): factor 1 → 0, lethal → 100, factors in between linearly to 1..99.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+
+from semantic_nav.planning.config import CostProfile, Inflation
+from semantic_nav.semantic_map import (
+    OCCUPANCY_OCCUPIED,
+    OCCUPANCY_UNKNOWN,
+    UNKNOWN,
+    GridGeometry,
+    SemanticMap,
+)
+
+MASK_FREE = 0
+MASK_LETHAL = 100
+MASK_UNKNOWN = -1
+
+
+@dataclass(frozen=True, eq=False)
+class MapLayers:
+    """What the cost grid needs from a :class:`SemanticMap`, computed once per map.
+
+    Profiles and schedule switches reuse it: only the per-class lookup changes.
+    """
+
+    geometry: GridGeometry
+    class_names: tuple[str, ...]
+    state: np.ndarray
+    """(H, W) int8 occupancy: -1 unknown, 0 free, 100 occupied."""
+    labels: np.ndarray
+    """(H, W) int16 class index, -1 where no class is confident."""
+    obstacle_distance: np.ndarray
+    """(H, W) float64 [m] from each cell centre to the nearest occupied cell centre
+    (inf when the map has no occupied cell)."""
+
+    @staticmethod
+    def from_map(smap: SemanticMap) -> MapLayers:
+        state = smap.occupancy_state()
+        occupied = state == OCCUPANCY_OCCUPIED
+        if occupied.any():
+            distance = distance_transform_edt(~occupied) * smap.geometry.resolution
+        else:
+            distance = np.full(state.shape, np.inf)
+        for arr in (state, distance):
+            arr.setflags(write=False)
+        labels = smap.label_map()
+        labels.setflags(write=False)
+        return MapLayers(smap.geometry, smap.labels.names, state, labels, distance)
+
+
+@dataclass(frozen=True, eq=False)
+class CostGrid:
+    """The cost factors of one map under one profile."""
+
+    geometry: GridGeometry
+    profile: str
+    factors: np.ndarray
+    """(H, W) float64 cost factors ≥ 1; ``np.inf`` = lethal."""
+    layers: MapLayers
+    inflation: Inflation
+
+    def why_lethal(self, row: int, col: int) -> str:
+        """Why cell (row, col) cannot be entered, in words (for error messages)."""
+        state = self.layers.state[row, col]
+        if state == OCCUPANCY_OCCUPIED:
+            return 'an obstacle'
+        distance = self.layers.obstacle_distance[row, col]
+        if distance <= self.inflation.robot_radius:
+            return (f'{distance:.2f} m from an obstacle, inside the robot radius '
+                    f'{self.inflation.robot_radius:g} m')
+        if state == OCCUPANCY_UNKNOWN:
+            return f'unknown space (lethal in profile {self.profile!r})'
+        label = self.layers.labels[row, col]
+        if label != UNKNOWN:
+            return f'labelled {self.layers.class_names[label]!r} (lethal in profile ' \
+                   f'{self.profile!r})'
+        return f'unlabelled free space (lethal in profile {self.profile!r})'
+
+
+def cost_factors(layers: MapLayers, profile: CostProfile, inflation: Inflation) -> np.ndarray:
+    """(H, W) float64 cost factors of ``layers`` under ``profile`` (see module doc)."""
+    lookup = np.append(profile.class_factors(layers.class_names), profile.unlabelled)
+    # label -1 (no confident class) indexes the appended last entry
+    factors = lookup[layers.labels.astype(np.intp)]
+    factors[layers.state == OCCUPANCY_UNKNOWN] = profile.unknown
+    finite = np.isfinite(factors)
+    penalty = inflation.penalty(layers.obstacle_distance)
+    factors[finite] += penalty[finite]
+    factors[layers.state == OCCUPANCY_OCCUPIED] = np.inf
+    return factors
+
+
+def cost_grid(smap_or_layers: SemanticMap | MapLayers, profile: CostProfile,
+              inflation: Inflation) -> CostGrid:
+    """The :class:`CostGrid` of a map (or its precomputed :class:`MapLayers`)."""
+    layers = smap_or_layers if isinstance(smap_or_layers, MapLayers) \
+        else MapLayers.from_map(smap_or_layers)
+    factors = cost_factors(layers, profile, inflation)
+    factors.setflags(write=False)
+    return CostGrid(layers.geometry, profile.name, factors, layers, inflation)
+
+
+def factors_to_mask(factors: np.ndarray, max_factor: float,
+                    unknown: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) int8 0–100 mask of a factor grid for ``nav_msgs/OccupancyGrid``.
+
+    factor 1 → 0; 1 < f → 1 + round(98 · (f − 1)/(max_factor − 1)), clipped to 1..99 so that
+    any extra cost shows and only lethal cells reach 100; lethal → 100; cells of ``unknown``
+    (H, W bool, e.g. never-observed space) → -1, which Nav2's filters leave to the other
+    costmap layers.
+    """
+    factors = np.asarray(factors, dtype=np.float64)
+    extra = np.clip((factors - 1.0) / (max_factor - 1.0), 0.0, 1.0)
+    mask = np.where(factors > 1.0, 1 + np.rint(98.0 * np.nan_to_num(extra, posinf=1.0)), 0)
+    mask = mask.astype(np.int8)
+    mask[~np.isfinite(factors)] = MASK_LETHAL
+    if unknown is not None:
+        mask[np.asarray(unknown, dtype=bool)] = MASK_UNKNOWN
+    return mask
+
+
+def costmap_mask(grid: CostGrid, max_factor: float) -> np.ndarray:
+    """The ``semantic_costmap`` values of a cost grid: never-observed cells are -1 (unknown)
+    unless the profile gives them a cost, so Nav2 keeps its own handling of unknown space."""
+    unknown = grid.layers.state == OCCUPANCY_UNKNOWN
+    return factors_to_mask(grid.factors, max_factor, unknown & ~np.isfinite(grid.factors)
+                           & (grid.layers.obstacle_distance > grid.inflation.robot_radius))
