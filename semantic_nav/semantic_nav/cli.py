@@ -2,6 +2,7 @@
 
 Sub-commands:
   map-info MAP    summarise a saved semantic map (classes, size, labelled area per class)
+  plan, regions, schedule, example-map   the semantic planner (semantic_nav.planning.commands)
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import sys
 import numpy as np
 
 from semantic_nav.map_files import MapFileError, load_semantic_map
+from semantic_nav.planning import commands as planning_commands
 from semantic_nav.semantic_map import UNKNOWN, SemanticMap
 
 
@@ -50,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser('map-info', help='summarise a saved semantic map')
     info.add_argument('map', help='NAME.semantic.yaml, a map_server NAME.yaml, or DIR/NAME')
     info.set_defaults(func=_cmd_map_info)
+    planning_commands.add_commands(sub)
     return parser
 
 
