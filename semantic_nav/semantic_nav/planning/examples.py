@@ -2,10 +2,10 @@
 
 12 m × 8 m at 0.1 m/cell (frame ``map``, origin (0, 0)): a corridor runs around a block of
 two offices; each office has a 0.9 m door to the west or east corridor and a 0.9 m door
-(unlabelled) between them, all on the line y = 4 m. Part of the north corridor is a
+(unlabelled) between them, all around the line y = 4.05 m. Part of the north corridor is a
 kitchen. From
 :data:`START` in the west corridor to :data:`GOAL` in the east corridor the shortest path
-crosses both offices (10.4 m); the way round through the south corridor is about 17 m.
+crosses both offices (10.3 m); the way round through the south corridor is about 16 m.
 
 Every cell is observed: walls occupied, the rest free, and each free cell carries strong
 evidence for its class, so ``label_map()`` is exactly the layout below.
@@ -20,10 +20,10 @@ from semantic_perception.common.labels import load_label_set
 
 RESOLUTION = 0.1
 WIDTH, HEIGHT = 120, 80
-START = (0.8, 4.0)
-"""(x, y) [m] in the west corridor, level with the doors."""
-GOAL = (11.2, 4.0)
-"""(x, y) [m] in the east corridor, level with the doors."""
+START = (0.85, 4.05)
+"""(x, y) [m] in the west corridor, level with the doors (a cell centre)."""
+GOAL = (11.15, 4.05)
+"""(x, y) [m] in the east corridor, level with the doors (a cell centre)."""
 _EVIDENCE = 4.0
 _OCCUPIED_LOGODDS, _FREE_LOGODDS = 3.5, -2.0
 
