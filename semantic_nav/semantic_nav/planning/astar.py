@@ -83,13 +83,21 @@ def _prepare(factors):
     height, width = factors.shape
     wp = width + 2
     rec = np.empty(((height + 2) * wp, 2))
-    rec[:, 0] = np.inf
-    rec[:, 1] = -np.inf
+    for i in range(wp):  # bottom and top padding rows
+        rec[i, 0] = np.inf
+        rec[i, 1] = -np.inf
+        rec[(height + 1) * wp + i, 0] = np.inf
+        rec[(height + 1) * wp + i, 1] = -np.inf
     for r in range(height):
-        base = (r + 1) * wp + 1
+        base = (r + 1) * wp
+        rec[base, 0] = np.inf
+        rec[base, 1] = -np.inf
+        rec[base + wp - 1, 0] = np.inf
+        rec[base + wp - 1, 1] = -np.inf
         for c in range(width):
             x = factors[r, c]
-            rec[base + c, 1] = x if x != np.inf else -np.inf
+            rec[base + 1 + c, 0] = np.inf
+            rec[base + 1 + c, 1] = x if x != np.inf else -np.inf
     return rec
 
 
@@ -211,11 +219,15 @@ def _search(factors, src_rows, src_cols, goal_row, goal_col, f_min, f_max, theta
                 if rec[u + dr * wp, 1] == -np.inf and rec[u + dc, 1] == -np.inf:
                     continue
             ng = gu + half_step[d] * (fu + fv)
-            if ng < rec[v, 0]:
+            old = rec[v, 0]
+            if ng < old:
                 rec[v, 0] = ng
                 parent[v] = d
-                key = ng + h_scale * _octile(ur + dr, uc + dc, goal_row, goal_col)
-                b = max(np.int64(math.floor(key * inv_width)), cur)
+                h = h_scale * _octile(ur + dr, uc + dc, goal_row, goal_col)
+                b = max(np.int64(math.floor((ng + h) * inv_width)), cur)
+                if old != np.inf and b == max(np.int64(math.floor((old + h) * inv_width)),
+                                              cur):
+                    continue  # already queued in this bucket; it will pop with the new g
                 if free != -1:
                     slot = free
                     free = pool_next[slot]
