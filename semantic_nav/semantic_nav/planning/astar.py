@@ -263,22 +263,49 @@ def _search(factors, src_rows, src_cols, goal_row, goal_col, f_min, f_max, theta
 
 # -- validation and the public API ----------------------------------------------------------
 
-def check_factors(factors) -> np.ndarray:
-    """(H, W) float64 C-contiguous copy-free view of a cost-factor grid, validated.
+@numba.njit(cache=True)
+def _scan(factors):
+    """(NaN count, count of values <= 0, smallest and largest finite value) in one pass."""
+    nan = 0
+    nonpositive = 0
+    lo = np.inf
+    hi = -np.inf
+    for x in factors.ravel():
+        if x != x:
+            nan += 1
+        elif x <= 0.0:
+            nonpositive += 1
+        elif x != np.inf:
+            lo = min(lo, x)
+            hi = max(hi, x)
+    return nan, nonpositive, lo, hi
 
-    Factors must be positive; ``np.inf`` is lethal. NaN, negative or zero values raise
-    :class:`PlanningError`.
-    """
+
+def _validated(factors) -> tuple[np.ndarray, float, float]:
+    """(factors as (H, W) float64 C-contiguous, smallest and largest finite factor; 1, 1 when
+    every cell is lethal)."""
     arr = np.ascontiguousarray(factors, dtype=np.float64)
     if arr.ndim != 2:
         raise PlanningError(f'cost factors must be a 2-D grid, got shape {arr.shape}')
     if arr.size == 0:
         raise PlanningError(f'the cost grid is empty ({arr.shape[0]}×{arr.shape[1]} cells)')
-    if np.isnan(arr).any():
-        raise PlanningError('cost factors contain NaN (use np.inf for lethal cells)')
-    if not (arr > 0).all():
-        raise PlanningError('cost factors must be > 0 (np.inf = lethal)')
-    return arr
+    nan, nonpositive, lo, hi = _scan(arr)
+    if nan:
+        raise PlanningError(f'cost factors contain NaN in {nan} cells (use np.inf for lethal '
+                            'cells)')
+    if nonpositive:
+        raise PlanningError(f'cost factors must be > 0 (np.inf = lethal); {nonpositive} '
+                            'cells are not')
+    return (arr, 1.0, 1.0) if hi < lo else (arr, float(lo), float(hi))
+
+
+def check_factors(factors) -> np.ndarray:
+    """(H, W) float64 C-contiguous view (or copy) of a cost-factor grid, validated.
+
+    Factors must be positive; ``np.inf`` is lethal. NaN, negative or zero values raise
+    :class:`PlanningError`.
+    """
+    return _validated(factors)[0]
 
 
 def _cell(factors: np.ndarray, cell, what: str) -> tuple[int, int]:
@@ -294,14 +321,6 @@ def _cell(factors: np.ndarray, cell, what: str) -> tuple[int, int]:
     return row, col
 
 
-def _factor_range(factors: np.ndarray) -> tuple[float, float]:
-    """(smallest, largest) finite factor; (1, 1) when every cell is lethal."""
-    finite = factors[np.isfinite(factors)]
-    if not finite.size:
-        return 1.0, 1.0
-    return float(finite.min()), float(finite.max())
-
-
 def _theta(f_min: float, f_max: float) -> float:
     """θ for the bucket ring: THETA unless the factor range needs wider buckets."""
     needed = _SQRT2 * (f_max / f_min + 1.0) / (_MAX_BUCKETS - 3)
@@ -312,11 +331,10 @@ def _theta(f_min: float, f_max: float) -> float:
     return max(THETA, needed)
 
 
-def _run(factors: np.ndarray, sources: np.ndarray, goal: tuple[int, int],
-         corner_cut: bool, min_factor: float | None = None):
+def _run(factors: np.ndarray, f_min: float, f_max: float, sources: np.ndarray,
+         goal: tuple[int, int], corner_cut: bool, min_factor: float | None = None):
     if factors.size + 2 * (factors.shape[0] + factors.shape[1]) + 4 > _MAX_CELLS:
         raise PlanningError(f'grid {factors.shape} is too large (at most 2^31 cells)')
-    f_min, f_max = _factor_range(factors)
     if min_factor is not None:
         if not 0 < min_factor <= f_min:
             raise PlanningError(f'min_factor {min_factor:g} must be in (0, {f_min:g}] '
@@ -338,10 +356,10 @@ def astar_search(factors, start, goal, *, allow_corner_cutting: bool = False,
     """:func:`astar_route` with the search effort. ``min_factor`` (the heuristic's scale)
     defaults to the smallest finite factor; a smaller positive value is allowed (weaker
     heuristic, still optimal)."""
-    factors = check_factors(factors)
+    factors, f_min, f_max = _validated(factors)
     s = _cell(factors, start, 'start')
     t = _cell(factors, goal, 'goal')
-    cost, rows, cols, expanded = _run(factors, np.array([s], np.int64), t,
+    cost, rows, cols, expanded = _run(factors, f_min, f_max, np.array([s], np.int64), t,
                                       bool(allow_corner_cutting), min_factor)
     if not np.isfinite(cost):
         raise NoPathError(f'no path from cell {s} to cell {t}: they are not connected '
@@ -379,7 +397,7 @@ def target_seeds(targets: np.ndarray) -> np.ndarray:
 def nearest_search(factors, start, targets, *, allow_corner_cutting: bool = False
                    ) -> SearchResult:
     """:func:`nearest_route` with the search effort."""
-    factors = check_factors(factors)
+    factors, f_min, f_max = _validated(factors)
     s = _cell(factors, start, 'start')
     targets = np.asarray(targets, dtype=bool)
     if targets.shape != factors.shape:
@@ -390,7 +408,7 @@ def nearest_search(factors, start, targets, *, allow_corner_cutting: bool = Fals
                             else 'the target set is empty')
     if reachable[s]:
         return SearchResult(np.array([s], np.int64), 0.0, 0)
-    cost, rows, cols, expanded = _run(factors, target_seeds(reachable), s,
+    cost, rows, cols, expanded = _run(factors, f_min, f_max, target_seeds(reachable), s,
                                       bool(allow_corner_cutting))
     if not np.isfinite(cost):
         raise NoPathError(f'no target cell is reachable from cell {s}')
