@@ -32,6 +32,7 @@ pose or map yet) is logged with the reason, counted on ``/diagnostics`` and publ
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 
@@ -61,6 +62,7 @@ from semantic_nav.ros.conversions import (
     semantic_map_from_msgs,
 )
 from semantic_nav.semantic_map import MapLabels, SemanticMap
+from semantic_perception.common.config import ConfigError
 from semantic_perception.common.labels import load_label_set
 from semantic_perception.ros.conversions import stamp_to_ns
 from semantic_perception.ros.node_tools import NodeHealth, Param, declare_parameters, run_node
@@ -130,6 +132,12 @@ class SemanticPlannerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         wall = Clock(clock_type=ClockType.STEADY_TIME)
+        sched = self.config.schedule
+        self.get_logger().info(
+            f'profiles {", ".join(self.config.profiles)}; schedule in {sched.time_zone}: '
+            + ''.join(f'{rule.describe()}, ' for rule in sched.rules)
+            + f'otherwise {sched.default}' + (f'; forced: {self.params["force_profile"]}'
+                                              if self.params['force_profile'] else ''))
         if self.params['map_file']:
             try:
                 self._set_map(load_semantic_map(self.params['map_file']))
@@ -148,9 +156,6 @@ class SemanticPlannerNode(Node):
                                          LATCHED_QOS)
             self.create_timer(0.2, self._rebuild_map, clock=wall)
         self.create_timer(self.params['schedule_period'], self._check_schedule, clock=wall)
-        self.get_logger().info(
-            f'semantic planner: profiles {", ".join(self.config.profiles)}; '
-            + '; '.join(self.config.schedule.describe()))
 
     # -- time and profile ---------------------------------------------------------------------
     def now_ns(self) -> int:
@@ -171,7 +176,8 @@ class SemanticPlannerNode(Node):
             return
         if profile != self.profile:
             previous, self.profile = self.profile, profile
-            self.get_logger().info(f'cost profile {previous} -> {profile}')
+            self.get_logger().info(f'cost profile {profile}' if previous is None
+                                   else f'cost profile {previous} -> {profile}')
             self.profile_pub.publish(String(data=profile))
             self._publish_costmap()
             if self.params['replan'] and self.active is not None and previous is not None:
@@ -343,4 +349,9 @@ class SemanticPlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(SemanticPlannerNode, args)
+    try:
+        run_node(SemanticPlannerNode, args)
+    except (ConfigError, MapFileError, PlanningError, ValueError, FileNotFoundError) as exc:
+        # a bad costs.yaml, map file or parameter: say which, without a traceback
+        print(f'semantic_planner: error: {exc}', file=sys.stderr)
+        sys.exit(2)
