@@ -109,6 +109,24 @@ def _octile(r0, c0, r1, c1):
 
 
 @numba.njit(cache=True)
+def _enqueue(pool_cell, pool_next, head, bucket, cell, free, used):
+    """Put ``cell`` at the front of ring slot ``bucket``, reusing a freed pool entry if there
+    is one. Returns (free, used, ok); ok = False when the pool is full."""
+    if free != -1:
+        slot = free
+        free = pool_next[slot]
+    elif used < pool_cell.shape[0]:
+        slot = used
+        used += 1
+    else:
+        return free, used, False
+    pool_cell[slot] = cell
+    pool_next[slot] = head[bucket]
+    head[bucket] = slot
+    return free, used, True
+
+
+@numba.njit(cache=True)
 def _search(factors, src_rows, src_cols, goal_row, goal_col, f_min, f_max, theta,
             corner_cut, d_row, d_col, pool_size):
     """Exact A* from every source cell (g = 0) to the goal cell with a bucket queue.
@@ -172,17 +190,9 @@ def _search(factors, src_rows, src_cols, goal_row, goal_col, f_min, f_max, theta
                 continue
             rec[v, 0] = 0.0
             parent[v] = -1
-            if free != -1:
-                slot = free
-                free = pool_next[slot]
-            elif used < pool_size:
-                slot = used
-                used += 1
-            else:
+            free, used, ok = _enqueue(pool_cell, pool_next, head, b & mask, v, free, used)
+            if not ok:
                 return np.inf, np.empty(0, np.int64), np.empty(0, np.int64), expanded, False
-            pool_cell[slot] = v
-            pool_next[slot] = head[b & mask]
-            head[b & mask] = slot
             queued += 1
         slot = head[cur & mask]
         if slot == -1:
@@ -228,18 +238,10 @@ def _search(factors, src_rows, src_cols, goal_row, goal_col, f_min, f_max, theta
                 if old != np.inf and b == max(np.int64(math.floor((old + h) * inv_width)),
                                               cur):
                     continue  # already queued in this bucket; it will pop with the new g
-                if free != -1:
-                    slot = free
-                    free = pool_next[slot]
-                elif used < pool_size:
-                    slot = used
-                    used += 1
-                else:
+                free, used, ok = _enqueue(pool_cell, pool_next, head, b & mask, v, free, used)
+                if not ok:
                     return (np.inf, np.empty(0, np.int64), np.empty(0, np.int64), expanded,
                             False)
-                pool_cell[slot] = v
-                pool_next[slot] = head[b & mask]
-                head[b & mask] = slot
                 queued += 1
 
     if rec[goal, 1] >= 0.0:  # never closed
