@@ -193,3 +193,43 @@ def test_map_file_forced_profile_and_parameter_validation(ros_context, tmp_path)
     with pytest.raises(ValueError, match="force_profile 'siesta'"):
         SemanticPlannerNode(context=ros_context,
                             parameter_overrides=[Parameter('force_profile', value='siesta')])
+
+
+def test_bad_map_messages_and_goals_are_counted_not_fatal(ros_context):
+    import math
+
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import String
+
+    from semantic_nav.planning.examples import office_floor_map
+    from semantic_nav.ros.conversions import grid_to_msg, semantic_map_to_msgs
+    from semantic_nav.ros.planner_node import SemanticPlannerNode
+
+    node = SemanticPlannerNode(context=ros_context)
+    try:
+        smap = office_floor_map()
+        occupancy, layers = semantic_map_to_msgs(smap)
+        small = grid_to_msg(np.zeros((3, 3), np.int8),
+                            type(smap.geometry)(0.1, 0.0, 0.0, 3, 3), 0)
+        node._on_occupancy(occupancy)
+        for name, msg in layers.items():
+            node._on_layer(name, small if name == 'office' else msg)
+        node._rebuild_map()
+        assert node.planner is None and node.health.rejected['map'] == 1
+        assert "layer 'office' is not on the occupancy grid" in node.health.last_problem['map']
+        node._on_layer('office', layers['office'])
+        node._rebuild_map()
+        assert node.planner is not None
+        goal = PoseStamped()
+        goal.header.frame_id = 'map'
+        goal.pose.position.x = math.nan
+        goal.pose.orientation.w = 1.0
+        node._on_goal_pose(goal)
+        assert 'NaN' in node.health.last_problem['goal']
+        node._on_semantic_goal(String(data='kitchen'))
+        assert 'no robot pose yet' in node.health.last_problem['goal']
+        node._on_semantic_goal(String(data='two words'))
+        assert 'neither' in node.health.last_problem['goal']
+        assert node.health.rejected['goal'] == 3
+    finally:
+        node.destroy_node()

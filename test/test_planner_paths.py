@@ -236,6 +236,7 @@ def test_bad_goals_are_clear_errors(planner, config):
 
 def test_plan_path_entry_point(office, config):
     plan = plan_path(office, START, GOAL, MONDAY_22, config)
+    assert plan_path(office, START, GOAL, MONDAY_10).profile == 'working_hours'
     assert plan.profile == 'night' and plan.when.hour == 22
 
 

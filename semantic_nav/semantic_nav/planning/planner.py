@@ -306,8 +306,16 @@ class SemanticPlanner:
         return resample(points, g.resolution) if self.smooth else points
 
 
-def plan_path(smap: SemanticMap, start, goal: Goal | str, when: int | datetime | None,
-              config: CostConfig, *, profile: str | None = None, smooth: bool = True) -> Plan:
-    """One plan on ``smap`` at ``when``: the entry point for scripts and the replay tool."""
+def plan_path(smap: SemanticMap, start, goal, when: int | datetime | None = None,
+              config: CostConfig | None = None, *, profile: str | None = None,
+              smooth: bool = True) -> Plan:
+    """One plan on ``smap`` at ``when`` (ns since the epoch or a datetime; naive = schedule
+    time zone) under ``config`` (default: the shipped ``costs.yaml``): the entry point for
+    scripts and the replay tool. For several plans on one map, keep a
+    :class:`SemanticPlanner` (it caches the cost grids)."""
+    if config is None:
+        from semantic_nav.planning.config import load_cost_config
+
+        config = load_cost_config()
     return SemanticPlanner(smap, config, smooth=smooth).plan(start, goal, when=when,
                                                              profile=profile)
