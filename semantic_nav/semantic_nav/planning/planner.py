@@ -38,7 +38,7 @@ from semantic_nav.planning.astar import (
     astar_search,
     nearest_search,
 )
-from semantic_nav.planning.config import CostConfig
+from semantic_nav.planning.config import CostConfig, load_cost_config
 from semantic_nav.planning.costmap import CostGrid, MapLayers, cost_grid, costmap_mask
 from semantic_nav.planning.goals import Goal, NamedGoal, PointGoal, parse_goal
 from semantic_nav.planning.regions import Region, region_labels
@@ -314,8 +314,6 @@ def plan_path(smap: SemanticMap, start, goal, when: int | datetime | None = None
     scripts and the replay tool. For several plans on one map, keep a
     :class:`SemanticPlanner` (it caches the cost grids)."""
     if config is None:
-        from semantic_nav.planning.config import load_cost_config
-
         config = load_cost_config()
     return SemanticPlanner(smap, config, smooth=smooth).plan(start, goal, when=when,
                                                              profile=profile)
