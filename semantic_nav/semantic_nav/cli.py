@@ -3,6 +3,7 @@
 Sub-commands:
   map-info MAP    summarise a saved semantic map (classes, size, labelled area per class)
   demo-world OUT  generate the simulated office-floor recording of `make demo`
+  plan, regions, schedule, example-map   the semantic planner (semantic_nav.planning.commands)
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import sys
 import numpy as np
 
 from semantic_nav.map_files import MapFileError, load_semantic_map
+from semantic_nav.planning import commands as planning_commands
 from semantic_nav.semantic_map import UNKNOWN, SemanticMap
 from semantic_perception.common.config import ConfigError
 
@@ -74,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--seed', type=int, help='override the seed')
     demo.add_argument('--duration', type=float, help='override the duration [s]')
     demo.set_defaults(func=_cmd_demo_world)
+    planning_commands.add_commands(sub)
     return parser
 
 
