@@ -181,3 +181,19 @@ def test_corrupt_semantic_files_are_detected(tmp_path):
         load_semantic_map(saved.header)
     with pytest.raises(MapFileError, match='file not found'):
         load_semantic_map(tmp_path / 'nothing.semantic.yaml')
+
+
+def test_label_map_matches_the_probability_definition():
+    rng = np.random.default_rng(3)
+    labels = MapLabels(tuple('abcd'), tuple('abcd'), np.zeros((4, 3), np.uint8),
+                       np.array([0.1, 0.3, 0.0, 0.6]))
+    layers = rng.normal(0.0, 2.0, (4, 30, 40)).astype(np.float32)
+    layers[:, :5] = 0.0  # unobserved rows
+    smap = SemanticMap(GridGeometry(0.1, 0, 0, 40, 30), labels, np.zeros((30, 40), np.float32),
+                       np.ones((30, 40), bool), layers)
+    prob = smap.layer_probability()
+    for threshold in (0.3, 0.5, 0.8):
+        expected = np.argmax(prob, axis=0)
+        expected[(prob.max(axis=0) < threshold) | ~smap.semantic_observed()] = UNKNOWN
+        np.testing.assert_array_equal(smap.label_map(threshold), expected)
+    assert not np.any(smap.label_map(0.01) == 2)  # the impossible class never wins

@@ -268,13 +268,19 @@ class SemanticMap:
         is below ``threshold`` (default ``label_threshold``) or the cell was never observed."""
         threshold = self.label_threshold if threshold is None else threshold
         h, w = self.geometry.shape
-        if len(self.labels) == 0:
+        prior = self.labels.prior
+        possible = np.flatnonzero(prior > 0)
+        if possible.size == 0:
             return np.full((h, w), UNKNOWN, dtype=np.int16)
-        prob = self.layer_probability()
-        best = np.argmax(prob, axis=0).astype(np.int16)
-        confident = np.take_along_axis(prob, best[None].astype(np.intp), axis=0)[0] >= threshold
-        best[~(confident & self.semantic_observed())] = UNKNOWN
-        return best
+        # sigmoid is monotonic: compare posterior log-odds e_k + logit(prior_k) directly,
+        # without computing (K, H, W) probabilities
+        log_odds = self.layers[possible] + logit(prior[possible]).astype(np.float32)[:, None,
+                                                                                     None]
+        best = np.argmax(log_odds, axis=0)
+        confident = np.take_along_axis(log_odds, best[None], axis=0)[0] >= logit(threshold)
+        out = possible[best].astype(np.int16)
+        out[~(confident & self.semantic_observed())] = UNKNOWN
+        return out
 
     def label_image(self, threshold: float | None = None) -> np.ndarray:
         """(H, W, 3) uint8 RGB render of :meth:`label_map`, row 0 at the origin (flip for
