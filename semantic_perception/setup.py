@@ -5,13 +5,13 @@ from setuptools import find_packages, setup
 PACKAGE = 'semantic_perception'
 # Shared configuration lives in the repository's top-level config/ folder and is installed into
 # this package's share directory, where semantic_perception.common.config.find_config looks.
-CONFIG_FILES = ['../config/places.yaml']
+CONFIG_FILES = ['../config/places.yaml', '../config/perception.yaml']
 
 setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
-    package_data={PACKAGE: ['data/*']},
+    package_data={PACKAGE: ['data/*', 'network/*.proto']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),

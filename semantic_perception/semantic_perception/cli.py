@@ -2,6 +2,8 @@
 
 Sub-commands:
   labels    print a domain's label set (classes, prior, colours, network categories)
+  classify  classify image files, folders or a rosbag2 image topic (CSV of ML and MAP labels)
+  learn     learn a new place class: a one-vs-all forest on fc7 features
 """
 
 from __future__ import annotations
@@ -12,6 +14,11 @@ import sys
 from semantic_perception.categories import CategoryFileError
 from semantic_perception.common.config import ConfigError
 from semantic_perception.common.labels import LabelSet, list_domains, load_label_set
+from semantic_perception.perception_cli import (
+    PerceptionCliError,
+    add_classify_parser,
+    add_learn_parser,
+)
 
 
 def format_label_set(labels: LabelSet) -> str:
@@ -53,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     labels.add_argument('--domain', help='domain name (default: the file\'s default_domain)')
     labels.add_argument('--list', action='store_true', help='list the domains and exit')
     labels.set_defaults(func=_cmd_labels)
+    add_classify_parser(sub)
+    add_learn_parser(sub)
     return parser
 
 
@@ -60,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigError, CategoryFileError, FileNotFoundError) as exc:
+    except (ConfigError, CategoryFileError, FileNotFoundError, PerceptionCliError) as exc:
         print(f'semantic-perception: error: {exc}', file=sys.stderr)
         return 2
 

@@ -1,0 +1,343 @@
+"""The networks, defined in torch: a Caffe layer chain (CaffeNet / Places205 AlexNet) and the
+torchvision-layout AlexNet (``alexnet_places365.pth.tar``, ``alexnet-owt-*.pth``).
+
+Both modules map a (N, 3, H, W) float batch to ``(prob, features)``: ``prob`` (N, classes) is
+the softmax output and ``features`` (N, D) the activation of the penultimate fully connected
+layer after its ReLU (``fc7``, D = 4096 for the real networks).
+
+Inference-only speed-ups that leave the outputs bit-identical:
+  * a ReLU directly before a max-pooling is applied after it (max and ReLU commute), on a
+    4x smaller tensor;
+  * ReLUs run in place;
+  * :class:`CaffeLRN` sums the squared window with shifted adds instead of a 3-D average
+    pooling (same formula as Caffe, ~3x faster; equal to torch's LocalResponseNorm to
+    float rounding).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from semantic_perception.network.caffe_io import CaffeLayer, CaffeNet
+from semantic_perception.network.errors import ModelFileError
+
+# Layers with no effect at inference, and layers of a training net that are not part of it.
+_INFERENCE_NOOPS = ('Dropout', 'Split', 'Silence')
+_TRAINING_ONLY = ('Data', 'ImageData', 'MemoryData', 'WindowData', 'HDF5Data', 'DummyData',
+                  'Input', 'SoftmaxWithLoss', 'Accuracy')
+
+
+class CaffeLRN(nn.Module):
+    """Caffe's ACROSS_CHANNELS local response normalisation:
+    ``y = x / (k + alpha / n * sum_{window of n channels} x^2) ** beta``."""
+
+    def __init__(self, size: int = 5, alpha: float = 1e-4, beta: float = 0.75, k: float = 1.0):
+        super().__init__()
+        if size < 1 or size % 2 == 0:
+            raise ValueError(f'LRN local_size must be odd and positive, got {size}')
+        self.size, self.alpha, self.beta, self.k = size, alpha, beta, k
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        squared = x * x
+        channels = x.shape[1]
+        half = (self.size - 1) // 2
+        padded = F.pad(squared, (0, 0, 0, 0, half, half))
+        window = padded[:, 0:channels].clone()
+        for offset in range(1, self.size):
+            window += padded[:, offset:offset + channels]
+        return x * window.mul_(self.alpha / self.size).add_(self.k).pow_(-self.beta)
+
+    def extra_repr(self) -> str:
+        return f'size={self.size}, alpha={self.alpha}, beta={self.beta}, k={self.k}'
+
+
+class Softmax32(nn.Module):
+    """Softmax over dim 1 computed and returned in float32 (also for a bfloat16 network)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.softmax(x, dim=1, dtype=torch.float32)
+
+
+class CaffeChainNet(nn.Module):
+    """A chain of Caffe layers (each reads the previous layer's output).
+
+    ``layers`` are (caffe layer name, module) in execution order; ``feature_after`` is the index
+    of the module whose output is the feature vector.
+    """
+
+    def __init__(self, layers: Sequence[tuple[str, nn.Module]], feature_after: int,
+                 input_size: tuple[int, int], feature_name: str):
+        super().__init__()
+        self.names = [name for name, _ in layers]
+        self.body = nn.ModuleList([module for _, module in layers])
+        self.feature_after = feature_after
+        self.input_size = input_size
+        self.feature_name = feature_name
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        features = None
+        for i, module in enumerate(self.body):
+            x = module(x)
+            if i == self.feature_after:
+                # later layers (fc8) read the same tensor; no later layer writes in place
+                features = x
+        return x, features
+
+
+class TorchvisionAlexNet(nn.Module):
+    """AlexNet in torchvision's layout (state_dict keys ``features.N.*``, ``classifier.N.*``).
+
+    ``widths`` are the five convolution widths (torchvision: 64, 192, 384, 256, 256), ``hidden``
+    the fc6/fc7 width (4096). No LRN, no groups; adaptive average pooling to 6x6 before fc6.
+    """
+
+    def __init__(self, num_classes: int, widths: Sequence[int] = (64, 192, 384, 256, 256),
+                 hidden: int = 4096, in_channels: int = 3):
+        super().__init__()
+        c1, c2, c3, c4, c5 = widths
+        self.features = nn.Sequential(
+            nn.Conv2d(in_channels, c1, kernel_size=11, stride=4, padding=2),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(kernel_size=3, stride=2),
+            nn.Conv2d(c1, c2, kernel_size=5, padding=2),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(kernel_size=3, stride=2),
+            nn.Conv2d(c2, c3, kernel_size=3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(c3, c4, kernel_size=3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(c4, c5, kernel_size=3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(kernel_size=3, stride=2),
+        )
+        self.avgpool = nn.AdaptiveAvgPool2d((6, 6))
+        self.classifier = nn.Sequential(
+            nn.Dropout(),
+            nn.Linear(c5 * 6 * 6, hidden),
+            nn.ReLU(inplace=True),
+            nn.Dropout(),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(inplace=True),
+            nn.Linear(hidden, num_classes),
+        )
+        self.input_size = (224, 224)
+        self.feature_name = 'fc7'
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        f, c = self.features, self.classifier
+        x = torch.relu_(f[2](f[0](x)))       # conv1, pool1, relu1 (pool/relu commute)
+        x = torch.relu_(f[5](f[3](x)))       # conv2, pool2, relu2
+        x = torch.relu_(f[6](x))
+        x = torch.relu_(f[8](x))
+        x = torch.relu_(f[12](f[10](x)))     # conv5, pool5, relu5
+        x = torch.flatten(self.avgpool(x), 1)
+        x = torch.relu_(c[1](x))             # fc6 (dropout is identity at inference)
+        features = torch.relu_(c[4](x))      # fc7
+        return torch.softmax(c[6](features), dim=1, dtype=torch.float32), features
+
+
+# -- building a chain from Caffe layers ------------------------------------------------------
+@dataclass(frozen=True)
+class _Blob:
+    name: str
+    shape: tuple[int, ...]  # (C, H, W) or (D,)
+
+
+def _check_chain(layers: Sequence[CaffeLayer], source: str) -> None:
+    """Every layer must read exactly the blob the previous one wrote (a plain chain)."""
+    current = None
+    for layer in layers:
+        if len(layer.bottoms) != 1 or len(layer.tops) != 1:
+            raise ModelFileError(source, f'layer {layer.name!r} ({layer.type}) has '
+                                 f'{len(layer.bottoms)} inputs and {len(layer.tops)} outputs; '
+                                 'only chains of single-input layers are supported')
+        if current is not None and layer.bottoms[0] != current:
+            raise ModelFileError(source, f'layer {layer.name!r} reads {layer.bottoms[0]!r} but '
+                                 f'the previous layer wrote {current!r}; only plain chains '
+                                 '(AlexNet, CaffeNet, VGG) are supported')
+        current = layer.tops[0]
+
+
+def _blob(layer: CaffeLayer, index: int, shape: tuple[int, ...], source: str) -> np.ndarray:
+    if len(layer.blobs) <= index:
+        raise ModelFileError(source, f'layer {layer.name!r} has {len(layer.blobs)} weight '
+                             f'blobs, expected at least {index + 1}')
+    blob = layer.blobs[index]
+    if blob.shape != shape:
+        # legacy 4-D blobs of fully connected layers carry leading 1s: (1, 1, out, in)
+        if blob.size == int(np.prod(shape)) and \
+                tuple(d for d in blob.shape if d != 1) == tuple(d for d in shape if d != 1):
+            return blob.reshape(shape)
+        raise ModelFileError(source, f'layer {layer.name!r} blob {index}: shape {blob.shape}, '
+                             f'expected {shape}')
+    return blob
+
+
+def _conv(layer: CaffeLayer, in_ch: int, source: str) -> nn.Conv2d:
+    p = layer.params
+    out_ch, group = p['num_output'], p['group']
+    if group < 1 or in_ch % group or out_ch % group:
+        raise ModelFileError(source, f'layer {layer.name!r}: group {group} does not divide '
+                             f'{in_ch} input / {out_ch} output channels')
+    kh, kw = p['kernel']
+    if kh < 1 or kw < 1:
+        raise ModelFileError(source, f'layer {layer.name!r}: kernel size missing')
+    conv = nn.Conv2d(in_ch, out_ch, (kh, kw), stride=p['stride'], padding=p['pad'],
+                     dilation=p['dilation'], groups=group, bias=p['bias_term'])
+    with torch.no_grad():
+        conv.weight.copy_(torch.from_numpy(
+            _blob(layer, 0, (out_ch, in_ch // group, kh, kw), source)))
+        if p['bias_term']:
+            conv.bias.copy_(torch.from_numpy(_blob(layer, 1, (out_ch,), source)))
+    return conv
+
+
+def _linear(layer: CaffeLayer, in_features: int, source: str) -> nn.Linear:
+    p = layer.params
+    out = p['num_output']
+    if out < 1:
+        raise ModelFileError(source, f'layer {layer.name!r}: num_output missing')
+    linear = nn.Linear(in_features, out, bias=p['bias_term'])
+    shape = (in_features, out) if p['transpose'] else (out, in_features)
+    weight = _blob(layer, 0, shape, source)
+    with torch.no_grad():
+        linear.weight.copy_(torch.from_numpy(weight.T.copy() if p['transpose'] else weight))
+        if p['bias_term']:
+            linear.bias.copy_(torch.from_numpy(_blob(layer, 1, (out,), source)))
+    return linear
+
+
+def _pool_out(size: int, kernel: int, stride: int, pad: int) -> int:
+    # Caffe rounds up, then drops a last window that would start inside the padding only.
+    out = -(-(size + 2 * pad - kernel) // stride) + 1
+    if pad and (out - 1) * stride >= size + pad:
+        out -= 1
+    return out
+
+
+def build_caffe_chain(net: CaffeNet, input_size: tuple[int, int] | None = None,
+                      feature_blob: str | None = None) -> CaffeChainNet:
+    """Build the torch module of a chain-shaped Caffe network with its weights.
+
+    ``input_size`` (H, W) defaults to the definition's input shape. ``feature_blob`` names the
+    Caffe blob used as the feature vector (default ``fc7`` if present, else the output of the
+    second-to-last fully connected layer). A Softmax is appended when the file has none (a
+    training net whose loss layer was dropped).
+    """
+    source = net.source
+    layers = [layer for layer in net.layers if layer.type not in _TRAINING_ONLY]
+    if not layers:
+        raise ModelFileError(source, 'no inference layers in the network')
+    _check_chain(layers, source)
+    if input_size is None:
+        if net.input_shape is None or len(net.input_shape) != 4:
+            raise ModelFileError(source, 'the input size is not declared; pass the deploy '
+                                 '.prototxt (or an input size)')
+        input_size = (int(net.input_shape[2]), int(net.input_shape[3]))
+        channels = int(net.input_shape[1])
+    else:
+        channels = 3
+    first_conv = next((la for la in layers if la.type == 'Convolution'), None)
+    if first_conv is not None and first_conv.blobs:
+        channels = int(first_conv.blobs[0].shape[1]) * int(first_conv.params['group'])
+
+    ip_names = [la.name for la in layers if la.type == 'InnerProduct']
+    if len(ip_names) < 2:
+        raise ModelFileError(source, 'expected at least two fully connected (InnerProduct) '
+                             'layers: features are taken before the last one')
+    if feature_blob is None:
+        feature_blob = 'fc7' if any(la.tops[0] == 'fc7' for la in layers) else \
+            next(la.tops[0] for la in layers if la.name == ip_names[-2])
+
+    modules: list[tuple[str, nn.Module]] = []
+    feature_after = -1
+    shape: tuple[int, ...] = (channels, *input_size)
+    for layer in layers:
+        kind, p = layer.type, layer.params
+        if kind in _INFERENCE_NOOPS:
+            continue
+        if kind == 'Convolution':
+            if len(shape) != 3:
+                raise ModelFileError(source, f'convolution {layer.name!r} after a fully '
+                                     'connected layer')
+            module = _conv(layer, shape[0], source)
+            h = (shape[1] + 2 * p['pad'][0] - p['dilation'][0] * (p['kernel'][0] - 1) - 1) \
+                // p['stride'][0] + 1
+            w = (shape[2] + 2 * p['pad'][1] - p['dilation'][1] * (p['kernel'][1] - 1) - 1) \
+                // p['stride'][1] + 1
+            shape = (p['num_output'], h, w)
+        elif kind == 'Pooling':
+            if p['method'] == 'stochastic':
+                raise ModelFileError(source, f'layer {layer.name!r}: stochastic pooling is not '
+                                     'supported')
+            kernel = shape[1:] if p['global_pooling'] else p['kernel']
+            stride = (1, 1) if p['global_pooling'] else p['stride']
+            pad = (0, 0) if p['global_pooling'] else p['pad']
+            out = tuple(_pool_out(shape[1 + i], kernel[i], stride[i], pad[i]) for i in (0, 1))
+            if p['method'] == 'max':
+                module = nn.MaxPool2d(kernel, stride, pad, ceil_mode=True)
+            else:
+                module = nn.AvgPool2d(kernel, stride, pad, ceil_mode=True,
+                                      count_include_pad=True)
+            shape = (shape[0], *out)
+        elif kind == 'LRN':
+            if p['region'] != 'across_channels':
+                raise ModelFileError(source, f'layer {layer.name!r}: WITHIN_CHANNEL LRN is not '
+                                     'supported')
+            module = CaffeLRN(p['local_size'], p['alpha'], p['beta'], p['k'])
+        elif kind == 'ReLU':
+            module = nn.LeakyReLU(p['negative_slope'], inplace=True) if p['negative_slope'] \
+                else nn.ReLU(inplace=True)
+        elif kind == 'InnerProduct':
+            in_features = int(np.prod(shape))
+            if len(shape) == 3:
+                modules.append((f'{layer.name}/flatten', nn.Flatten(1)))
+            expected = layer.blobs[0].shape[0 if p['transpose'] else -1] if layer.blobs else 0
+            if layer.blobs and expected != in_features:
+                raise ModelFileError(source, f'layer {layer.name!r} expects {expected} inputs but '
+                                     f'the layers before it produce {"x".join(map(str, shape))}'
+                                     f' = {in_features} at input {input_size[0]}x'
+                                     f'{input_size[1]}; wrong input size or layer order?')
+            module = _linear(layer, in_features, source)
+            shape = (p['num_output'],)
+        elif kind == 'Softmax':
+            module = Softmax32()
+        else:
+            raise ModelFileError(source, f'layer {layer.name!r}: type {kind!r} is not supported '
+                                 '(supported: Convolution, ReLU, Pooling, LRN, InnerProduct, '
+                                 'Dropout, Softmax)')
+        if any(d < 1 for d in shape):
+            raise ModelFileError(source, f'layer {layer.name!r} leaves no output at input '
+                                 f'{input_size[0]}x{input_size[1]}')
+        modules.append((layer.name, module))
+        if layer.tops[0] == feature_blob:
+            feature_after = len(modules) - 1
+    if feature_after < 0:
+        raise ModelFileError(source, f'feature blob {feature_blob!r} not found')
+    if not isinstance(modules[-1][1], Softmax32):
+        modules.append(('prob', Softmax32()))
+    modules, feature_after = _pool_before_relu(modules, feature_after)
+    chain = CaffeChainNet(modules, feature_after, tuple(input_size), feature_blob)
+    return chain.eval()
+
+
+def _pool_before_relu(modules: list[tuple[str, nn.Module]], feature_after: int
+                      ) -> tuple[list[tuple[str, nn.Module]], int]:
+    """Swap ReLU -> MaxPool pairs (exact: max-pooling commutes with a monotone ReLU)."""
+    out = list(modules)
+    i = 0
+    while i < len(out) - 1:
+        relu, pool = out[i][1], out[i + 1][1]
+        if type(relu) is nn.ReLU and isinstance(pool, nn.MaxPool2d) and feature_after != i:
+            # a feature read after the pair sees the same values after the swap
+            out[i], out[i + 1] = out[i + 1], out[i]
+            i += 2
+        else:
+            i += 1
+    return out, feature_after
