@@ -56,9 +56,9 @@ def load_state_dict(path: str | os.PathLike) -> dict[str, torch.Tensor]:
         raise ModelFileError(path, f'not a PyTorch checkpoint ({first})') from None
     except (EOFError, zipfile.BadZipFile, RuntimeError, ValueError, OSError, KeyError,
             AttributeError, UnicodeDecodeError) as exc:
+        detail = str(exc).splitlines()[0] if str(exc) else ''
         raise ModelFileError(path, f'not a valid PyTorch checkpoint (truncated or corrupt: '
-                             f'{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}'
-                             ')') from None
+                             f'{type(exc).__name__}: {detail})') from None
     return _extract_state(obj, path)
 
 
