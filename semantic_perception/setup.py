@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'semantic-perception = semantic_perception.cli:main',
+            'place_categorizer = semantic_perception.ros.place_categorizer:main',
         ],
     },
 )

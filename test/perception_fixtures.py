@@ -81,3 +81,57 @@ def save_py2_legacy_checkpoint(obj, path: Path) -> None:
         out.write(struct.pack('<q', s.array.size))
         out.write(s.array.tobytes())
     Path(path).write_bytes(out.getvalue())
+
+
+# -- small random networks -----------------------------------------------------------------
+SMALL_WIDTHS = (8, 16, 24, 24, 16)
+SMALL_HIDDEN = 32
+
+
+def small_caffenet(num_classes: int = 205, seed: int = 0, **kwargs):
+    """A CaffeNet-topology network with tiny widths (fast to run and to write)."""
+    from semantic_perception.network.synthetic import random_caffenet
+    return random_caffenet(num_classes, widths=SMALL_WIDTHS, hidden=SMALL_HIDDEN, seed=seed,
+                           **kwargs)
+
+
+def small_alexnet_state(num_classes: int = 365, seed: int = 0):
+    from semantic_perception.network.synthetic import random_alexnet_state_dict
+    return random_alexnet_state_dict(num_classes, widths=SMALL_WIDTHS, hidden=SMALL_HIDDEN,
+                                     seed=seed)
+
+
+def reference_caffe_forward(net, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """An independent, literal implementation of a Caffe layer chain with torch.nn.functional
+    and torch's own LocalResponseNorm (to check the project's network against)."""
+    import torch.nn.functional as F
+
+    blobs: dict[str, torch.Tensor] = {'data': x}
+    for layer in net.layers:
+        p = layer.params
+        if layer.type in ('Input', 'Dropout'):
+            continue
+        inp = blobs[layer.bottoms[0]]
+        if layer.type == 'Convolution':
+            w, b = (torch.from_numpy(a) for a in layer.blobs)
+            out = F.conv2d(inp, w, b, stride=p['stride'], padding=p['pad'], groups=p['group'])
+        elif layer.type == 'ReLU':
+            out = F.relu(inp)
+        elif layer.type == 'Pooling':
+            out = F.max_pool2d(inp, p['kernel'], p['stride'], p['pad'], ceil_mode=True)
+        elif layer.type == 'LRN':
+            out = torch.nn.LocalResponseNorm(p['local_size'], p['alpha'], p['beta'], p['k'])(inp)
+        elif layer.type == 'InnerProduct':
+            w, b = (torch.from_numpy(a) for a in layer.blobs)
+            out = F.linear(inp.flatten(1), w.reshape(w.shape[0], -1), b)
+        elif layer.type == 'Softmax':
+            out = torch.softmax(inp, dim=1)
+        else:
+            raise AssertionError(layer.type)
+        blobs[layer.tops[0]] = out
+    return blobs['prob'], blobs['fc7']
+
+
+def random_images(n: int, height: int = 120, width: int = 160, seed: int = 0) -> list:
+    rng = np.random.default_rng(seed)
+    return [rng.integers(0, 256, (height, width, 3), dtype=np.uint8) for _ in range(n)]

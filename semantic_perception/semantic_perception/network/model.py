@@ -97,7 +97,8 @@ class NetworkModel:
     def forward(self, batch: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Run a preprocessed (M, 3, H, W) batch; returns float32 (prob, features) on the CPU."""
         with torch.inference_mode():
-            batch = batch.to(device=self.device, dtype=self.dtype)
+            batch = batch.to(device=self.device, dtype=self.dtype).contiguous(
+                memory_format=torch.channels_last)
             prob, features = self.network(batch)
             return prob.float().cpu(), features.float().cpu()
 

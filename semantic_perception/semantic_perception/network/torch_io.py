@@ -44,6 +44,7 @@ def load_state_dict(path: str | os.PathLike) -> dict[str, torch.Tensor]:
             # torch warns that pickle arguments need weights_only=False, yet passes the
             # encoding to its restricted unpickler, which honours it for Python-2 strings
             warnings.filterwarnings('ignore', message='pickle_load_args only works')
+            warnings.filterwarnings('ignore', message='Detected pickle protocol')
             # latin1 only affects Python-2 byte strings; Python-3 pickles are unaffected
             obj = torch.load(path, map_location='cpu', weights_only=True, encoding='latin1')
     except pickle.UnpicklingError as exc:

@@ -1,0 +1,122 @@
+"""Preprocessing: value conventions of both weight families, geometry modes, batching."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from perception_fixtures import random_images, small_caffenet
+
+from semantic_perception.images import ImageError
+from semantic_perception.network import InputSpec, load_network, preprocess
+from semantic_perception.network import caffe_io
+from semantic_perception.network.preprocessing import (
+    IMAGENET_RGB_MEAN,
+    IMAGENET_RGB_STD,
+    crops_for,
+    mean_image_to_input,
+    tile_boxes,
+)
+
+
+def test_caffe_convention_is_bgr_minus_mean():
+    spec = InputSpec.caffe((4, 4), mean=(10.0, 20.0, 30.0))
+    rgb = np.zeros((4, 4, 3), np.uint8)
+    rgb[..., 0], rgb[..., 1], rgb[..., 2] = 200, 100, 50  # R, G, B
+    batch, owner = preprocess([rgb], spec)
+    assert batch.shape == (1, 3, 4, 4) and list(owner) == [0]
+    assert batch.is_contiguous(memory_format=torch.channels_last)
+    assert batch[0, :, 0, 0].tolist() == [50 - 10, 100 - 20, 200 - 30]  # B, G, R
+
+
+def test_torchvision_convention_is_rgb_normalised():
+    spec = InputSpec.torchvision((4, 4))
+    rgb = np.full((4, 4, 3), 255, np.uint8)
+    batch, _ = preprocess([rgb], spec)
+    expected = [(1 - m) / s for m, s in zip(IMAGENET_RGB_MEAN, IMAGENET_RGB_STD)]
+    np.testing.assert_allclose(batch[0, :, 2, 2].numpy(), expected, rtol=1e-6)
+
+
+def test_mean_image_is_subtracted_per_pixel():
+    mean = np.arange(3 * 4 * 4, dtype=np.float32).reshape(3, 4, 4)
+    spec = InputSpec((4, 4), 'BGR', 1.0, mean, np.ones(3, np.float32))
+    batch, _ = preprocess([np.zeros((4, 4, 3), np.uint8)], spec)
+    np.testing.assert_array_equal(batch[0].numpy(), -mean)
+
+
+def test_mean_image_crop_and_resize():
+    mean = np.zeros((3, 8, 8), np.float32)
+    mean[:, 2:6, 2:6] = 1
+    assert np.all(mean_image_to_input(mean, (4, 4)) == 1)  # central crop
+    assert mean_image_to_input(mean, (16, 16)).shape == (3, 16, 16)
+
+
+def test_squeeze_ignores_aspect_ratio():
+    img = np.zeros((100, 400, 3), np.uint8)
+    img[:, :200] = 255  # left half white
+    [crop] = crops_for(img, (10, 10), 'squeeze')
+    assert crop.shape == (10, 10, 3)
+    assert crop[:, :5].min() == 255 and crop[:, 5:].max() == 0
+
+
+def test_center_crop_keeps_aspect_ratio():
+    img = np.zeros((100, 400, 3), np.uint8)
+    img[:, 150:250] = 255  # a central band
+    [crop] = crops_for(img, (224, 224), 'center_crop')
+    assert crop.shape == (224, 224, 3)
+    # shorter side -> 256, so 400 -> 1024 wide; the central 224 lie inside the band
+    assert crop.min() == 255
+
+
+@pytest.mark.parametrize('h, w, n', [(100, 100, 1), (100, 133, 2), (100, 400, 4),
+                                     (400, 100, 4), (100, 401, 5)])
+def test_tiles_cover_the_image(h, w, n):
+    boxes = tile_boxes(h, w)
+    assert len(boxes) == n
+    covered = np.zeros((h, w), bool)
+    for top, left, th, tw in boxes:
+        assert th == tw == min(h, w) and top + th <= h and left + tw <= w
+        covered[top:top + th, left:left + tw] = True
+    assert covered.all()
+
+
+def test_batched_prediction_equals_one_by_one(tmp_path):
+    path = tmp_path / 'net.caffemodel'
+    caffe_io.write_caffemodel(small_caffenet(205, seed=2), path)
+    model = load_network(path)
+    images = random_images(5, 90, 130, seed=1) + random_images(2, 300, 120, seed=2)
+    for mode in ('squeeze', 'center_crop', 'tiles'):
+        batched = model.predict(images, mode, batch_size=4)
+        single = [model.predict([im], mode, batch_size=1) for im in images]
+        np.testing.assert_allclose(batched.prob, np.concatenate([s.prob for s in single]),
+                                   rtol=2e-5, atol=1e-7)
+        np.testing.assert_allclose(batched.features,
+                                   np.concatenate([s.features for s in single]), rtol=2e-5,
+                                   atol=1e-5)
+        np.testing.assert_allclose(batched.prob.sum(1), 1, rtol=1e-5)
+
+
+def test_tiles_average_the_crop_predictions(tmp_path):
+    path = tmp_path / 'net.caffemodel'
+    caffe_io.write_caffemodel(small_caffenet(205, seed=2), path)
+    model = load_network(path)
+    [wide] = random_images(1, 100, 300, seed=3)
+    crops = [wide[:, off:off + 100] for off in (0, 100, 200)]
+    tiled = model.predict([wide], 'tiles')
+    each = model.predict(crops, 'squeeze')
+    np.testing.assert_allclose(tiled.prob[0], each.prob.mean(0), rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize('image, match', [
+    (np.zeros((0, 5, 3), np.uint8), 'zero size'),
+    (np.zeros((5, 5), np.uint8), r'\(H, W, 3\) uint8'),
+    (np.zeros((5, 5, 3), np.float32), r'\(H, W, 3\) uint8'),
+])
+def test_bad_arrays_are_refused(image, match):
+    with pytest.raises(ImageError, match=match):
+        preprocess([image], InputSpec.caffe())
+
+
+def test_unknown_mode():
+    with pytest.raises(ValueError, match='squeeze, center_crop, tiles'):
+        preprocess(random_images(1), InputSpec.caffe(), 'letterbox')
