@@ -11,8 +11,7 @@ import pytest
 import torch
 from perception_fixtures import reference_caffe_forward, small_caffenet
 
-from semantic_perception.network import ModelFileError, load_network
-from semantic_perception.network import caffe_io
+from semantic_perception.network import ModelFileError, caffe_io, load_network
 from semantic_perception.network.architectures import CaffeLRN, build_caffe_chain
 from semantic_perception.network.caffe_io import CaffeLayer
 from semantic_perception.network.proto_subset import (
@@ -73,7 +72,7 @@ def test_caffemodel_round_trip_is_exact(tmp_path, net, batch, original, encoding
     caffe_io.write_caffemodel(net, path, encoding, shape_encoding, packed)
     back = caffe_io.read_caffemodel(path)
     assert back.encoding == encoding
-    for a, b in zip(net.layers, [la for la in back.layers]):
+    for a, b in zip(net.layers, list(back.layers)):
         assert (a.name, a.type) == (b.name, b.type)
         for x, y in zip(a.blobs, b.blobs):
             assert np.array_equal(x.reshape(-1), y.reshape(-1))

@@ -8,8 +8,7 @@ import torch
 from perception_fixtures import random_images, small_caffenet
 
 from semantic_perception.images import ImageError
-from semantic_perception.network import InputSpec, load_network, preprocess
-from semantic_perception.network import caffe_io
+from semantic_perception.network import InputSpec, caffe_io, load_network, preprocess
 from semantic_perception.network.preprocessing import (
     IMAGENET_RGB_MEAN,
     IMAGENET_RGB_STD,

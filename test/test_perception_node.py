@@ -1,0 +1,141 @@
+"""Node place_categorizer through the real middleware: Image in, posterior and label out, bad
+images counted while the node keeps running, compressed transport, reset service."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from conftest import spin_until
+from perception_fixtures import small_caffenet
+
+from semantic_perception.common.labels import load_label_set
+from semantic_perception.network import caffe_io
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope='module')
+def weights(tmp_path_factory):
+    path = tmp_path_factory.mktemp('node') / 'places205.caffemodel'
+    caffe_io.write_caffemodel(small_caffenet(205, seed=21), path)
+    return path
+
+
+def _setup(ros_context, weights, **params):
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from semantic_perception.ros.place_categorizer import PlaceCategorizerNode
+
+    overrides = [Parameter('weights', value=str(weights)), Parameter('domain', value='office'),
+                 Parameter('max_rate_hz', value=0.0)]
+    overrides += [Parameter(k, value=v) for k, v in params.items()]
+    node = PlaceCategorizerNode(context=ros_context, parameter_overrides=overrides)
+    peer = Node('camera', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    executor.add_node(peer)
+    return node, peer, executor
+
+
+def _image_msg(rgb: np.ndarray, stamp_s: int, encoding: str = 'rgb8'):
+    from semantic_perception.ros.conversions import image_to_msg
+    return image_to_msg(rgb, encoding, stamp_s * 1_000_000_000, 'camera_optical')
+
+
+def test_image_in_posterior_out(ros_context, weights):
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Image, JointState
+    from std_msgs.msg import String
+
+    from semantic_perception.ros.conversions import posterior_from_msg
+
+    node, peer, executor = _setup(ros_context, weights, publish_overlay=True)
+    posteriors, labels, overlays = [], [], []
+    peer.create_subscription(JointState, 'place_posterior',
+                             lambda m: posteriors.append(posterior_from_msg(m)), 10)
+    peer.create_subscription(String, 'place_label', lambda m: labels.append(m.data), 10)
+    peer.create_subscription(Image, 'place_overlay', overlays.append, 10)
+    pub = peer.create_publisher(Image, 'image', qos_profile_sensor_data)
+    rgb = np.random.default_rng(0).integers(0, 256, (120, 160, 3), dtype=np.uint8)
+    try:
+        assert spin_until(executor, lambda: posteriors and labels and overlays,
+                          each=lambda: pub.publish(_image_msg(rgb, 5)))
+        post = posteriors[-1]
+        assert post.labels == load_label_set(domain='office').names
+        assert post.stamp_ns == 5_000_000_000 and post.frame_id == 'camera_optical'
+        assert post.likelihood is not None and labels[-1] == post.map_label
+        assert overlays[-1].encoding == 'rgb8' and overlays[-1].width == 160
+
+        # a wrong encoding is counted and logged; the node keeps working
+        bad = _image_msg(rgb, 6)
+        bad.encoding = '32FC1'
+        count = len(posteriors)
+        assert spin_until(executor, lambda: node.health.rejected['image'] > 0,
+                          each=lambda: pub.publish(bad))
+        assert 'unsupported image encoding' in node.health.last_problem['image']
+        short = _image_msg(rgb, 7)
+        short.data = bytes(short.data)[:1000]
+        assert spin_until(executor, lambda: node.health.rejected['image'] > 1,
+                          each=lambda: pub.publish(short))
+        assert 'data has 1000 bytes' in node.health.last_problem['image']
+        grey = _image_msg(rgb[:, :, 0].copy(), 8, 'mono8')
+        assert spin_until(executor,
+                          lambda: any(p.stamp_ns == 8_000_000_000 for p in posteriors[count:]),
+                          each=lambda: pub.publish(grey))
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        peer.destroy_node()
+
+
+def test_compressed_transport_and_reset_service(ros_context, weights):
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import CompressedImage, JointState
+    from std_srvs.srv import Trigger
+
+    from semantic_perception.ros.conversions import posterior_from_msg
+
+    node, peer, executor = _setup(ros_context, weights, image_transport='compressed',
+                                  max_rate_hz=50.0)
+    posteriors = []
+    peer.create_subscription(JointState, 'place_posterior',
+                             lambda m: posteriors.append(posterior_from_msg(m)), 10)
+    pub = peer.create_publisher(CompressedImage, 'image/compressed', qos_profile_sensor_data)
+    client = peer.create_client(Trigger, 'place_categorizer/reset')
+    rgb = np.random.default_rng(1).integers(0, 256, (90, 120, 3), dtype=np.uint8)
+    ok, jpeg = cv2.imencode('.jpg', rgb[:, :, ::-1])
+    msg = CompressedImage(format='jpeg', data=jpeg.tobytes())
+    msg.header.frame_id = 'cam'
+    try:
+        assert spin_until(executor, lambda: len(posteriors) >= 3, each=lambda: pub.publish(msg))
+        assert not np.allclose(posteriors[-1].probabilities,
+                               load_label_set(domain='office').prior)
+        assert client.wait_for_service(timeout_sec=5.0)
+        future = client.call_async(Trigger.Request())
+        assert spin_until(executor, future.done)
+        assert future.result().success
+        np.testing.assert_allclose(node.categorizer.filter.posterior,
+                                   load_label_set(domain='office').prior)
+        garbage = CompressedImage(format='jpeg', data=b'\xff\xd8 not a jpeg')
+        assert spin_until(executor, lambda: node.health.rejected['image'] > 0,
+                          each=lambda: pub.publish(garbage))
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        peer.destroy_node()
+
+
+def test_missing_weights_fail_at_start_with_a_clear_error(ros_context, tmp_path):
+    from rclpy.parameter import Parameter
+
+    from semantic_perception.network import ModelFileError
+    from semantic_perception.ros.place_categorizer import PlaceCategorizerNode
+
+    with pytest.raises(ModelFileError, match='no weight file given'):
+        PlaceCategorizerNode(context=ros_context)
+    with pytest.raises(ModelFileError, match='not found'):
+        PlaceCategorizerNode(context=ros_context, parameter_overrides=[
+            Parameter('weights', value=str(tmp_path / 'none.caffemodel'))])
