@@ -212,3 +212,41 @@ def test_learn_from_image_folders_and_feature_files(world, capsys, tmp_path):
     code, _, err = _run(capsys, 'learn', 'lit', '--positives', tmp_path / 'pos.npz',
                         '--output-dir', tmp_path)
     assert code == 2 and '--negatives' in err
+
+
+def _write_bag(path: Path, frames: list[tuple[int, np.ndarray, str]]) -> None:
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    Image = store.types['sensor_msgs/msg/Image']
+    Header = store.types['std_msgs/msg/Header']
+    Time = store.types['builtin_interfaces/msg/Time']
+    with Writer(path, version=9) as writer:
+        conn = writer.add_connection('/camera/image', Image.__msgtype__, typestore=store)
+        other = writer.add_connection('/camera/depth', Image.__msgtype__, typestore=store)
+        for sec, rgb, encoding in frames:
+            msg = Image(Header(Time(sec, 0), 'camera'), rgb.shape[0], rgb.shape[1], encoding,
+                        0, rgb.shape[1] * 3, rgb.reshape(-1).copy())
+            raw = store.serialize_cdr(msg, Image.__msgtype__)
+            writer.write(conn, sec * 1_000_000_000, raw)
+        writer.write(other, 1, store.serialize_cdr(msg, Image.__msgtype__))
+
+
+def test_classify_a_rosbag2_image_topic(world, capsys, tmp_path):
+    bag = tmp_path / 'run'
+    frames = [(10 + i, rgb, 'rgb8') for i, rgb in enumerate(world['bright'][:4])]
+    frames.insert(2, (12, world['bright'][0], '32FC1'))
+    _write_bag(bag, frames)
+    root = world['root']
+    args = ('classify', bag, '--weights', root / 'places205.caffemodel', '--places-config',
+            root / 'places.yaml', '-q')
+    code, _, err = _run(capsys, *args)
+    assert code == 2 and '2 image topics' in err and '--topic' in err
+    code, out, err = _run(capsys, *args, '--topic', '/camera/image', '-o', tmp_path / 'x.csv')
+    assert code == 0 and out == ''
+    rows = list(csv.DictReader(io.StringIO((tmp_path / 'x.csv').read_text())))
+    assert [r['stamp_ns'] for r in rows] == [f'{s}000000000' for s in (10, 11, 12, 12, 13)]
+    assert 'unsupported image encoding' in rows[2]['error'] and rows[2]['map_label'] == ''
+    assert all(r['frame_id'] == 'camera' and r['map_label'] for i, r in enumerate(rows)
+               if i != 2)

@@ -1,0 +1,214 @@
+"""Place categorization speed (issue: perception), on full-size networks with random weights.
+
+Figures:
+  * CNN forward of one 227x227 image (Places205 CaffeNet topology, float32, exact) [ms],
+    and the same network written the obvious way (torch LRN, ReLU before pooling, NCHW) as the
+    baseline measured in this run;
+  * batched offline throughput: network only, and end to end from 640x480 RGB frames
+    (resize + normalise + network) [images/s];
+  * torchvision-layout AlexNet (alexnet_places365.pth.tar) single 224x224 [ms];
+  * optional bfloat16 precision (not exact; informational);
+  * one-vs-all forest inference per classifier and frame [ms]; training one class from 80
+    positive and 26,000 negative synthetic 4096-d fc7 vectors [s] with its held-out AUC, and
+    scikit-learn's plain RandomForestClassifier on the same data as the baseline;
+  * Bayes filter update for 220 classes [ms] (baseline: the dense-matrix transition);
+  * loading a full-size .caffemodel (230 MB) and building the network [s].
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from benchlib import Bench, time_call
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def _naive_caffenet(net):
+    """The same layers in torch's stock modules, NCHW, in Caffe's order."""
+    import torch
+    from torch import nn
+
+    mods = []
+    for layer in net.layers:
+        p = layer.params
+        if layer.type == 'Convolution':
+            conv = nn.Conv2d(layer.blobs[0].shape[1] * p['group'], p['num_output'],
+                             p['kernel'], p['stride'], p['pad'], groups=p['group'])
+            conv.weight.data = torch.from_numpy(layer.blobs[0])
+            conv.bias.data = torch.from_numpy(layer.blobs[1])
+            mods.append(conv)
+        elif layer.type == 'ReLU':
+            mods.append(nn.ReLU())
+        elif layer.type == 'Pooling':
+            mods.append(nn.MaxPool2d(p['kernel'], p['stride'], ceil_mode=True))
+        elif layer.type == 'LRN':
+            mods.append(nn.LocalResponseNorm(p['local_size'], p['alpha'], p['beta'], p['k']))
+        elif layer.type == 'InnerProduct':
+            if not any(isinstance(m, nn.Linear) for m in mods):
+                mods.append(nn.Flatten())
+            lin = nn.Linear(layer.blobs[0].shape[1], p['num_output'])
+            lin.weight.data = torch.from_numpy(layer.blobs[0])
+            lin.bias.data = torch.from_numpy(layer.blobs[1])
+            mods.append(lin)
+        elif layer.type == 'Softmax':
+            mods.append(nn.Softmax(dim=1))
+    return nn.Sequential(*mods).eval()
+
+
+def bench_networks(bench: Bench, repeat: int) -> None:
+    import torch
+
+    from semantic_perception.network import caffe_io
+    from semantic_perception.network.architectures import build_caffe_chain
+    from semantic_perception.network.model import NetworkModel
+    from semantic_perception.network.preprocessing import InputSpec
+    from semantic_perception.network.synthetic import random_alexnet_state_dict, random_caffenet
+    from semantic_perception.network.torch_io import build_torchvision_alexnet
+
+    net = random_caffenet(205, seed=0)
+    model = NetworkModel(build_caffe_chain(net), InputSpec.caffe(), None, '<bench>', 'caffe')
+    x1 = torch.randn(1, 3, 227, 227).contiguous(memory_format=torch.channels_last) * 50
+    bench.add('CNN forward 1x227x227 (float32)', time_call(lambda: model.forward(x1),
+                                                           repeat=repeat * 3) * 1e3, 'ms',
+              target='<= 20', note='paper: 31 ms on a Quadro K4000 GPU')
+    naive = _naive_caffenet(net)
+    x1n = x1.contiguous()
+
+    def run_naive(x):
+        with torch.inference_mode():
+            return naive(x)
+    naive_ms = time_call(lambda: run_naive(x1n), repeat=repeat * 3) * 1e3
+    ours_ms = bench.figures[-1].value
+    bench.add('  baseline: stock torch layers, NCHW', naive_ms, 'ms',
+              note=f'ours is {naive_ms / ours_ms:.2f}x faster')
+    torch.testing.assert_close(run_naive(x1n), model.forward(x1)[0], rtol=1e-3, atol=1e-6)
+
+    batch = 32
+    xb = torch.randn(batch, 3, 227, 227).contiguous(memory_format=torch.channels_last) * 50
+    t = time_call(lambda: model.forward(xb), repeat=max(2, repeat // 2))
+    bench.add(f'CNN batched throughput, network only (batch {batch})', batch / t, 'images/s',
+              target='>= 100')
+    xbn = xb.contiguous()
+    tn = time_call(lambda: run_naive(xbn), repeat=max(2, repeat // 2))
+    bench.add('  baseline: stock torch layers, NCHW', batch / tn, 'images/s')
+
+    rng = np.random.default_rng(0)
+    frames = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(batch)]
+    t = time_call(lambda: model.predict(frames, 'squeeze', batch), repeat=max(2, repeat // 2))
+    bench.add('classify 640x480 frames end to end (squeeze)', batch / t, 'images/s',
+              target='>= 100', note='resize + normalise + network, batch 32')
+    t1 = time_call(lambda: model.predict(frames[:1], 'squeeze', 1), repeat=repeat * 3)
+    bench.add('classify one 640x480 frame end to end', t1 * 1e3, 'ms')
+
+    tv = build_torchvision_alexnet(random_alexnet_state_dict(365, seed=1))
+    tv_model = NetworkModel(tv, InputSpec.torchvision(), None, '<bench>', 'torch')
+    x224 = torch.randn(1, 3, 224, 224).contiguous(memory_format=torch.channels_last)
+    bench.add('torchvision AlexNet forward 1x224x224 (float32)',
+              time_call(lambda: tv_model.forward(x224), repeat=repeat * 3) * 1e3, 'ms')
+
+    bf16 = NetworkModel(build_caffe_chain(net), InputSpec.caffe(), None, '<bench>', 'caffe',
+                        precision='bfloat16')
+    bench.add('CNN forward 1x227x227 (bfloat16, optional)',
+              time_call(lambda: bf16.forward(x1), repeat=repeat * 3) * 1e3, 'ms',
+              note='not bit-exact; AMX/AVX512-BF16 CPUs')
+    tb = time_call(lambda: bf16.forward(xb), repeat=max(2, repeat // 2))
+    diff = float((bf16.forward(xb)[0] - model.forward(xb)[0]).abs().max())
+    bench.add('CNN batched throughput (bfloat16, optional)', batch / tb, 'images/s',
+              note=f'max |prob - float32 prob| = {diff:.2g} on random weights')
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / 'places205.caffemodel'
+        caffe_io.write_caffemodel(net, path, 'v1', 'legacy')
+        size_mb = path.stat().st_size / 1e6
+        start = time.perf_counter()
+        build_caffe_chain(caffe_io.read_caffemodel(path))
+        bench.add('load + build a full-size .caffemodel', time.perf_counter() - start, 's',
+                  note=f'{size_mb:.0f} MB, V1 layers, legacy shapes')
+
+
+def bench_forests(bench: Bench, quick: bool) -> None:
+    from semantic_perception.forests import ForestParams, learn_class
+    from semantic_perception.network.synthetic import synthetic_fc7, synthetic_prototypes
+
+    rng = np.random.default_rng(0)
+    protos = synthetic_prototypes(rng, 206)
+    neg = np.concatenate([synthetic_fc7(rng, 127, protos[k]) for k in range(205)])[:26000]
+    pos = synthetic_fc7(rng, 100, protos[205])
+    result = learn_class('new_place', pos[:80], neg, ForestParams(n_trees=100), held_out=0.2)
+    forest = result.forest
+    held_pos = forest.predict_proba(pos[80:])
+    bench.add('train one class: 80 pos / 26,000 neg, 4096-d', result.training_seconds, 's',
+              target='<= 10', note=f'100 trees; held-out AUC {result.held_out_auc:.4f} '
+              f'(trained on 64 pos / 20,800 neg); paper: 57 s')
+    bench.add('  unseen positives: mean p(y|I)', float(held_pos.mean()), '',
+              note=f'{len(held_pos)} vectors never used in training')
+    frame = pos[95]
+    bench.add('one-vs-all inference per classifier per frame',
+              time_call(lambda: forest.predict_proba(frame), number=200) * 1e3, 'ms',
+              target='<= 1', note=f'{forest.n_trees} trees, depth {forest.depth}; paper: 3 ms')
+    if not quick:
+        from sklearn.ensemble import RandomForestClassifier
+        x = np.concatenate([pos[:80], neg])
+        y = np.r_[np.ones(80), np.zeros(len(neg))]
+        start = time.perf_counter()
+        RandomForestClassifier(n_estimators=100, n_jobs=_cores(), random_state=0).fit(x, y)
+        baseline = time.perf_counter() - start
+        bench.add('  baseline: sklearn RandomForestClassifier', baseline, 's',
+                  note=f'plain bootstrap; ours {baseline / result.training_seconds:.1f}x faster')
+
+
+def bench_filter(bench: Bench) -> None:
+    from semantic_perception.bayes_filter import PlaceFilter
+    from semantic_perception.likelihood import CombinedLikelihood
+
+    k = 220
+    rng = np.random.default_rng(0)
+    prior = rng.random(k)
+    prior[rng.random(k) < 0.3] = 0
+    liks = rng.dirichlet(np.ones(k), 64)
+    f = PlaceFilter(prior, 0.95)
+    i = [0]
+
+    def step(filt):
+        filt.update(liks[i[0] % 64])
+        i[0] += 1
+    bench.add(f'Bayes filter update, {k} classes', time_call(lambda: step(f), number=2000) * 1e3,
+              'ms', target='<= 0.1')
+    dense = PlaceFilter(prior, 0.95, transition=PlaceFilter.structured_transition(prior, 0.95))
+    bench.add('  baseline: dense (K, K) transition', time_call(lambda: step(dense),
+                                                               number=2000) * 1e3, 'ms')
+    names = [f'c{j}' for j in range(205)]
+    model = CombinedLikelihood([f'k{j}' for j in range(13)], names,
+                               {f'k{j}': names[j * 10:j * 10 + 3] for j in range(13)},
+                               {'k12': 'f'}, ['f'])
+    prob = rng.dirichlet(np.ones(205))
+    bench.add('eq. (2) combined likelihood, 205 + 1 -> 13 classes',
+              time_call(lambda: model(prob, np.array([0.3])), number=2000) * 1e3, 'ms')
+
+
+def main() -> int:
+    bench = Bench('perception', __doc__)
+    import torch
+    torch.set_num_threads(_cores())
+    repeat = 3 if bench.quick else 7
+    bench_networks(bench, repeat)
+    bench_forests(bench, bench.quick)
+    bench_filter(bench)
+    return bench.report()
+
+
+if __name__ == '__main__':
+    sys.exit(main())
