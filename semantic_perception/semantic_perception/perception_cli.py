@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import sys
 import time
 from pathlib import Path
@@ -88,14 +89,19 @@ def add_classify_parser(sub) -> None:
     p.set_defaults(func=cmd_classify)
 
 
+def _reporting_user_errors(command):
+    """Turn the core's file/input errors into a PerceptionCliError (one line, exit 2)."""
+    @functools.wraps(command)
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return command(args)
+        except _known_errors() as exc:
+            raise PerceptionCliError(str(exc)) from None
+    return run
+
+
+@_reporting_user_errors
 def cmd_classify(args: argparse.Namespace) -> int:
-    try:
-        return _classify(args)
-    except _known_errors() as exc:
-        raise PerceptionCliError(str(exc)) from None
-
-
-def _classify(args: argparse.Namespace) -> int:
     from semantic_perception.categorizer import build_categorizer
     from semantic_perception.common.atomic import atomic_write_text
     from semantic_perception.forests import save_features
@@ -178,13 +184,6 @@ def add_learn_parser(sub) -> None:
     p.set_defaults(func=cmd_learn)
 
 
-def cmd_learn(args: argparse.Namespace) -> int:
-    try:
-        return _learn(args)
-    except _known_errors() as exc:
-        raise PerceptionCliError(str(exc)) from None
-
-
 def _load_examples(paths: list[str], what: str, cfg, state: dict, quiet: bool):
     import numpy as np
 
@@ -221,7 +220,8 @@ def _load_examples(paths: list[str], what: str, cfg, state: dict, quiet: bool):
     return np.concatenate(blocks), sources
 
 
-def _learn(args: argparse.Namespace) -> int:
+@_reporting_user_errors
+def cmd_learn(args: argparse.Namespace) -> int:
     from semantic_perception.forests import ForestParams, learn_class, save_forest
 
     cfg = _config(args)
