@@ -61,6 +61,10 @@ def test_image_in_posterior_out(ros_context, weights):
     pub = peer.create_publisher(Image, 'image', qos_profile_sensor_data)
     rgb = np.random.default_rng(0).integers(0, 256, (120, 160, 3), dtype=np.uint8)
     try:
+        desc = node.describe_parameter('stay_probability')
+        assert desc.description and desc.read_only
+        assert desc.floating_point_range[0].to_value < 1.0
+        assert 'squeeze' in node.describe_parameter('preprocessing_mode').additional_constraints
         assert spin_until(executor, lambda: posteriors and labels and overlays,
                           each=lambda: pub.publish(_image_msg(rgb, 5)))
         post = posteriors[-1]
