@@ -17,6 +17,7 @@ Figures:
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import tempfile
@@ -27,6 +28,26 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from benchlib import Bench, time_call
+
+
+def median(values: list[float]) -> float:
+    return float(np.median(values))
+
+
+def paired(fa, fb, repeat: int) -> tuple[list[float], list[float]]:
+    """Wall times [s] of ``fa`` and ``fb`` called alternately (after one warm-up each), so
+    that both see the same load from other processes."""
+    fa()
+    fb()
+    ta, tb = [], []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fa()
+        ta.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        fb()
+        tb.append(time.perf_counter() - start)
+    return ta, tb
 
 
 def _cores() -> int:
@@ -80,30 +101,30 @@ def bench_networks(bench: Bench, repeat: int) -> None:
 
     net = random_caffenet(205, seed=0)
     model = NetworkModel(build_caffe_chain(net), InputSpec.caffe(), None, '<bench>', 'caffe')
-    x1 = torch.randn(1, 3, 227, 227).contiguous(memory_format=torch.channels_last) * 50
-    bench.add('CNN forward 1x227x227 (float32)', time_call(lambda: model.forward(x1),
-                                                           repeat=repeat * 3) * 1e3, 'ms',
-              target='<= 20', note='paper: 31 ms on a Quadro K4000 GPU')
     naive = _naive_caffenet(net)
-    x1n = x1.contiguous()
 
     def run_naive(x):
         with torch.inference_mode():
             return naive(x)
-    naive_ms = time_call(lambda: run_naive(x1n), repeat=repeat * 3) * 1e3
-    ours_ms = bench.figures[-1].value
-    bench.add('  baseline: stock torch layers, NCHW', naive_ms, 'ms',
-              note=f'ours is {naive_ms / ours_ms:.2f}x faster')
+
+    x1 = torch.randn(1, 3, 227, 227).contiguous(memory_format=torch.channels_last) * 50
+    x1n = x1.contiguous()
     torch.testing.assert_close(run_naive(x1n), model.forward(x1)[0], rtol=1e-3, atol=1e-6)
+    ours, base = paired(lambda: model.forward(x1), lambda: run_naive(x1n), repeat * 4)
+    bench.add('CNN forward 1x227x227 (float32)', median(ours) * 1e3, 'ms', target='<= 20',
+              note=f'best {min(ours) * 1e3:.1f} ms; paper: 31 ms on a Quadro K4000 GPU')
+    bench.add('  baseline: stock torch layers, NCHW', median(base) * 1e3, 'ms',
+              note=f'best {min(base) * 1e3:.1f} ms; interleaved with ours: '
+              f'{median(base) / median(ours):.2f}x')
 
     batch = 32
     xb = torch.randn(batch, 3, 227, 227).contiguous(memory_format=torch.channels_last) * 50
-    t = time_call(lambda: model.forward(xb), repeat=max(2, repeat // 2))
-    bench.add(f'CNN batched throughput, network only (batch {batch})', batch / t, 'images/s',
-              target='>= 100')
     xbn = xb.contiguous()
-    tn = time_call(lambda: run_naive(xbn), repeat=max(2, repeat // 2))
-    bench.add('  baseline: stock torch layers, NCHW', batch / tn, 'images/s')
+    ours, base = paired(lambda: model.forward(xb), lambda: run_naive(xbn), max(3, repeat // 2))
+    bench.add(f'CNN batched throughput, network only (batch {batch})', batch / median(ours),
+              'images/s', target='>= 100', note=f'best {batch / min(ours):.0f} images/s')
+    bench.add('  baseline: stock torch layers, NCHW', batch / median(base), 'images/s',
+              note=f'best {batch / min(base):.0f} images/s')
 
     rng = np.random.default_rng(0)
     frames = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(batch)]
@@ -201,12 +222,17 @@ def bench_filter(bench: Bench) -> None:
 
 def main() -> int:
     bench = Bench('perception', __doc__)
+    # first, so that it sets OMP_WAIT_POLICY before torch loads (as the node and CLI do)
+    importlib.import_module('semantic_perception.network')
     import torch
     torch.set_num_threads(_cores())
     repeat = 3 if bench.quick else 7
+    load_before = os.getloadavg()[0]
     bench_networks(bench, repeat)
     bench_forests(bench, bench.quick)
     bench_filter(bench)
+    bench.add('load average (1 min) before / after', load_before, '',
+              note=f'after: {os.getloadavg()[0]:.2f}; above 0 = other jobs share the cores')
     return bench.report()
 
 
