@@ -175,3 +175,18 @@ def test_non_tensor_entries_and_nan(tmp_path, state):
     nan['features.0.bias'] = torch.full_like(state['features.0.bias'], float('nan'))
     with pytest.raises(ModelFileError, match='NaN'):
         build_torchvision_alexnet(nan)
+
+
+def test_imagenet_alexnet_with_synset_words(tmp_path):
+    """What object_boost loads: a bare 1000-class state_dict and synset_words.txt."""
+    path = tmp_path / 'alexnet-owt-7be5be79.pth'
+    torch.save(small_alexnet_state(1000, seed=6), path)
+    words = tmp_path / 'synset_words.txt'
+    words.write_text(''.join(f'n{i:08d} thing {i}, other name\n' for i in range(1000)))
+    model = load_network(path, categories=words)
+    assert model.num_classes == 1000 and model.vocabulary is None
+    assert model.names[:2] == ('n00000000', 'n00000001')
+    assert model.categories.descriptions[1] == 'thing 1, other name'
+    crops = [np.full((40, 30, 3), v, np.uint8) for v in (0, 128, 255)]
+    out = model.predict(crops, 'center_crop', batch_size=2)
+    assert out.prob.shape == (3, 1000) and np.allclose(out.prob.sum(1), 1, atol=1e-5)
