@@ -1,6 +1,7 @@
 """Place categorization speed (issue: perception), on full-size networks with random weights.
 
-Figures:
+Figures (torch threads = available cores; OMP_WAIT_POLICY=PASSIVE as in the node and CLI,
+see docs/perception.md):
   * CNN forward of one 227x227 image (Places205 CaffeNet topology, float32, exact) [ms],
     and the same network written the obvious way (torch LRN, ReLU before pooling, NCHW) as the
     baseline measured in this run;
@@ -12,13 +13,17 @@ Figures:
     positive and 26,000 negative synthetic 4096-d fc7 vectors [s] with its held-out AUC, and
     scikit-learn's plain RandomForestClassifier on the same data as the baseline;
   * Bayes filter update for 220 classes [ms] (baseline: the dense-matrix transition);
-  * loading a full-size .caffemodel (230 MB) and building the network [s].
+  * loading a full-size .caffemodel (230 MB) and building the network [s];
+  * the network with OMP_WAIT_POLICY=ACTIVE (spinning threads, for dedicated cores), in a
+    separate process.
 """
 
 from __future__ import annotations
 
 import importlib
+import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -111,7 +116,8 @@ def bench_networks(bench: Bench, repeat: int) -> None:
     x1n = x1.contiguous()
     torch.testing.assert_close(run_naive(x1n), model.forward(x1)[0], rtol=1e-3, atol=1e-6)
     ours, base = paired(lambda: model.forward(x1), lambda: run_naive(x1n), repeat * 4)
-    bench.add('CNN forward 1x227x227 (float32)', median(ours) * 1e3, 'ms', target='<= 20',
+    bench.add('CNN forward 1x227x227 (float32, default PASSIVE)', median(ours) * 1e3, 'ms',
+              target='<= 20',
               note=f'best {min(ours) * 1e3:.1f} ms; paper: 31 ms on a Quadro K4000 GPU')
     bench.add('  baseline: stock torch layers, NCHW', median(base) * 1e3, 'ms',
               note=f'best {min(base) * 1e3:.1f} ms; interleaved with ours: '
@@ -121,8 +127,9 @@ def bench_networks(bench: Bench, repeat: int) -> None:
     xb = torch.randn(batch, 3, 227, 227).contiguous(memory_format=torch.channels_last) * 50
     xbn = xb.contiguous()
     ours, base = paired(lambda: model.forward(xb), lambda: run_naive(xbn), max(3, repeat // 2))
-    bench.add(f'CNN batched throughput, network only (batch {batch})', batch / median(ours),
-              'images/s', target='>= 100', note=f'best {batch / min(ours):.0f} images/s')
+    bench.add(f'CNN batched throughput, network only (batch {batch}, PASSIVE)',
+              batch / median(ours), 'images/s', target='>= 100',
+              note=f'best {batch / min(ours):.0f} images/s')
     bench.add('  baseline: stock torch layers, NCHW', batch / median(base), 'images/s',
               note=f'best {batch / min(base):.0f} images/s')
 
@@ -158,6 +165,45 @@ def bench_networks(bench: Bench, repeat: int) -> None:
         build_caffe_chain(caffe_io.read_caffemodel(path))
         bench.add('load + build a full-size .caffemodel', time.perf_counter() - start, 's',
                   note=f'{size_mb:.0f} MB, V1 layers, legacy shapes')
+
+
+_ACTIVE_PROBE = """
+import json, os, time
+import numpy as np
+import semantic_perception.network
+import torch
+from semantic_perception.network.architectures import build_caffe_chain
+from semantic_perception.network.synthetic import random_caffenet
+torch.set_num_threads(int(os.environ['BENCH_THREADS']))
+m = build_caffe_chain(random_caffenet(205, seed=0)).to(memory_format=torch.channels_last)
+x1 = (torch.randn(1, 3, 227, 227) * 50).contiguous(memory_format=torch.channels_last)
+xb = (torch.randn(32, 3, 227, 227) * 50).contiguous(memory_format=torch.channels_last)
+ts, tb = [], []
+with torch.inference_mode():
+    for _ in range(3):
+        m(x1)
+    for _ in range(int(os.environ['BENCH_REPEAT'])):
+        s = time.perf_counter(); m(x1); ts.append(time.perf_counter() - s)
+    m(xb)
+    for _ in range(3):
+        s = time.perf_counter(); m(xb); tb.append(time.perf_counter() - s)
+print(json.dumps({'single_ms': float(np.median(ts)) * 1e3, 'best_ms': min(ts) * 1e3,
+                  'batch_ips': 32 / float(np.median(tb))}))
+"""
+
+
+def bench_wait_policy(bench: Bench, repeat: int) -> None:
+    """The same network with spinning OpenMP threads (a separate process: the policy is fixed
+    when torch loads). Faster on dedicated cores, much slower when other jobs share them."""
+    env = dict(os.environ, OMP_WAIT_POLICY='ACTIVE', BENCH_THREADS=str(_cores()),
+               BENCH_REPEAT=str(repeat * 4))
+    out = subprocess.run([sys.executable, '-c', _ACTIVE_PROBE], env=env, capture_output=True,
+                         text=True, timeout=600, check=True)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    bench.add('CNN forward 1x227x227, OMP_WAIT_POLICY=ACTIVE', res['single_ms'], 'ms',
+              target='<= 20', note=f'best {res["best_ms"]:.1f} ms; for dedicated cores')
+    bench.add('CNN batched throughput, OMP_WAIT_POLICY=ACTIVE', res['batch_ips'], 'images/s',
+              target='>= 100', note='network only, batch 32')
 
 
 def bench_forests(bench: Bench, quick: bool) -> None:
@@ -229,6 +275,7 @@ def main() -> int:
     repeat = 3 if bench.quick else 7
     load_before = os.getloadavg()[0]
     bench_networks(bench, repeat)
+    bench_wait_policy(bench, repeat)
     bench_forests(bench, bench.quick)
     bench_filter(bench)
     bench.add('load average (1 min) before / after', load_before, '',
