@@ -18,13 +18,7 @@ from semantic_perception.common.config import ConfigError, ConfigNode
 from semantic_perception.common.labels import load_label_set
 from semantic_perception.forests import ForestParams, save_features, save_forest, train_forest
 from semantic_perception.network import caffe_io, load_network
-from semantic_perception.perception_config import (
-    ARCHITECTURES,
-    MODES,
-    PRECISIONS,
-    load_perception_config,
-    parse_perception_config,
-)
+from semantic_perception.perception_config import load_perception_config, parse_perception_config
 
 PLACES = '''
 version: 1
@@ -129,13 +123,6 @@ def test_shipped_perception_config():
     cfg = load_perception_config()
     assert cfg.mode == 'squeeze' and 0 < cfg.stay_probability < 1
     assert cfg.network.architecture == 'auto' and cfg.node.image_transport == 'raw'
-
-
-def test_config_tuples_agree_with_the_network_package():
-    from semantic_perception.network import ARCHITECTURES as A
-    from semantic_perception.network import MODES as M
-    from semantic_perception.network import PRECISIONS as P
-    assert (ARCHITECTURES, MODES, PRECISIONS) == (A, M, P)
 
 
 @pytest.mark.parametrize('data, match', [

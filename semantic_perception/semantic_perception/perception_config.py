@@ -17,11 +17,12 @@ from semantic_perception.common.config import (
     load_config_file,
 )
 
-# The same tuples as semantic_perception.network (kept here so that reading the configuration
-# does not import torch; test_perception_config checks they agree).
+# The choices of the network layer live here (this module does not import torch);
+# semantic_perception.network re-exports them.
 ARCHITECTURES = ('auto', 'caffe', 'torchvision_alexnet')
 PRECISIONS = ('float32', 'bfloat16')
 MODES = ('squeeze', 'center_crop', 'tiles')
+MEAN_MODES = ('channel', 'image')
 TRANSPORTS = ('raw', 'compressed')
 
 
@@ -96,7 +97,7 @@ def _network(node: ConfigNode) -> NetworkConfig:
         mean=node.get_str('mean', d.mean),
         mean_values=tuple(node.get_float_list('mean_values', list(d.mean_values), length=3,
                                               min=-1000.0, max=1000.0)),
-        mean_mode=node.get_str('mean_mode', d.mean_mode, choices=('channel', 'image')),
+        mean_mode=node.get_str('mean_mode', d.mean_mode, choices=MEAN_MODES),
         categories=node.get_str('categories', d.categories),
         vocabulary=node.get_str('vocabulary', d.vocabulary, pattern=r'[a-z][a-z0-9_]*'),
         device=node.get_str('device', d.device, pattern=r'cpu|cuda(:\d+)?'),

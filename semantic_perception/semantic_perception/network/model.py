@@ -43,10 +43,8 @@ from semantic_perception.network.preprocessing import (
     preprocess,
 )
 from semantic_perception.network.torch_io import load_torchvision_alexnet
+from semantic_perception.perception_config import ARCHITECTURES, MEAN_MODES, PRECISIONS
 
-ARCHITECTURES = ('auto', 'caffe', 'torchvision_alexnet')
-PRECISIONS = ('float32', 'bfloat16')
-MEAN_MODES = ('channel', 'image')
 _TORCH_SUFFIXES = ('.pth', '.pt', '.tar', '.pkl', '.ckpt')
 
 

@@ -29,8 +29,8 @@ import numpy as np
 import torch
 
 from semantic_perception.images import ImageError
+from semantic_perception.perception_config import MODES
 
-MODES = ('squeeze', 'center_crop', 'tiles')
 CENTER_CROP_RATIO = 0.875
 
 #: Per-channel BGR mean of the Places205 training set (0-255), used when a Caffe model comes

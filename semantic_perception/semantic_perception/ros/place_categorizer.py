@@ -34,6 +34,7 @@ from semantic_perception.network.errors import ModelFileError
 from semantic_perception.overlay import draw_overlay
 from semantic_perception.perception_config import (
     ARCHITECTURES,
+    MEAN_MODES,
     MODES,
     PRECISIONS,
     TRANSPORTS,
@@ -67,7 +68,7 @@ def _params(cfg: PerceptionConfig) -> list[Param]:
         Param('mean', n.mean, 'Caffe mean .binaryproto (empty: mean_values)', **ro),
         Param('mean_values', list(n.mean_values), 'Per-channel Caffe mean, BGR 0-255', **ro),
         Param('mean_mode', n.mean_mode, 'channel: per-channel mean of the mean image; image: '
-              'subtract its central crop', choices=('channel', 'image'), **ro),
+              'subtract its central crop', choices=MEAN_MODES, **ro),
         Param('categories', n.categories, 'Category file (empty: shipped Places205/365 list)',
               **ro),
         Param('vocabulary', n.vocabulary, 'Category vocabulary of places.yaml (auto: detect '
