@@ -7,12 +7,10 @@ Figures:
 - proposal generation on a 640x480 synthetic scene [ms], and proposal recall at IoU 0.7 on
   synthetic scenes against the same sliding-window grid ranked by its integral-image score
   alone (the baseline: no edge-group scoring);
-- the frame pipeline with a STAND-IN classifier (NOT AlexNet: resizes every crop to 227x227
-  and applies one random linear layer), i.e. proposals + crops + resize + boost for 100 boxes
-  [ms]. The issue's "100 proposals classified and boosted <= 0.5 s" needs the real ImageNet
-  AlexNet and is not measured here;
-- an ESTIMATE (not a measurement) of the AlexNet forward for 100 crops: 100 x 0.72 GMAC at
-  the float32 matrix-multiply rate torch reaches on this machine.
+- the whole frame with the real network code: proposals + 100 crops + ImageNet AlexNet
+  (full size, torchvision layout and BVLC CaffeNet, RANDOM weights written in the real file
+  formats -- the speed does not depend on the weight values) + boost [ms], float32 and
+  bfloat16 (issue 6 target: <= 500 ms).
 """
 
 from __future__ import annotations
@@ -28,30 +26,6 @@ _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or '.').resolve() != _HERE]
 sys.path.append(str(_HERE))
 from benchlib import Bench, time_call  # noqa: E402
-
-#: Multiply-accumulates of one 227x227 CaffeNet / 224x224 torchvision AlexNet forward pass
-#: (conv1..5 + fc6..8, from the layer shapes in shared/notes/model-facts.md).
-ALEXNET_GMAC = 0.72
-
-
-class StandInClassifier:
-    """NOT AlexNet. Resizes each crop to 227x227 (as the real preprocessing will) and maps a
-    strided sample of its pixels to 1000 softmax outputs with one random linear layer, so the
-    pipeline around the classifier can be timed."""
-
-    def __init__(self, categories, seed: int = 0):
-        self.categories = categories
-        self._w = np.random.default_rng(seed).normal(0, 0.01, (3 * 15 * 15, 1000)).astype(
-            np.float32)
-
-    def predict(self, crops):
-        import cv2
-        batch = np.stack([cv2.resize(c, (227, 227), interpolation=cv2.INTER_LINEAR)
-                          for c in crops]).astype(np.float32)
-        logits = (batch[:, ::16, ::16, :].reshape(len(crops), -1) @ self._w).astype(np.float64)
-        logits -= logits.max(axis=1, keepdims=True)
-        e = np.exp(logits)
-        return e / e.sum(axis=1, keepdims=True)
 
 
 def _recall(boxes_per_scene, objects_per_scene, limit: int) -> float:
@@ -139,28 +113,34 @@ def main() -> int:
     bench.add('recall ratio, EdgeBoxes-style scoring / baseline',
               ours_recall / max(base_recall, 1e-9), 'x')
 
-    stand_in = StandInClassifier(categories)
-    booster = ObjectBooster(stand_in, priors, settings, config.detections,
-                            batch_size=config.classifier.batch_size)
-    from object_boost.detector import crop_boxes
-    crops = crop_boxes(image, propose(image, settings).boxes, config.detections.context)
-    bench.add(f'STAND-IN classifier alone, {len(crops)} crops (resize to 227 + float batch)',
-              time_call(lambda: stand_in.predict(crops), repeat=reps) * 1e3, 'ms',
-              note='the resize/float part is what any 227-px CNN input costs')
-    bench.add('frame: proposals + 100 crops + resize + STAND-IN classifier + boost',
-              time_call(lambda: booster.detect(image, place='kitchen'), repeat=reps) * 1e3,
-              'ms', note='stand-in, not AlexNet: the CNN forward is not included')
+    import tempfile
 
     import torch
+
+    from object_boost.classifier import ClassifierSpec, load_classifier
+    from object_boost.detector import crop_boxes
+    from semantic_perception.network.caffe_io import write_caffemodel
+    from semantic_perception.network.synthetic import random_alexnet_state_dict, random_caffenet
+
     torch.set_num_threads(2)
-    a = torch.randn(2048, 2048)
-    b = torch.randn(2048, 2048)
-    seconds = time_call(lambda: a @ b, repeat=5)
-    gflops = 2 * 2048 ** 3 / seconds / 1e9
-    bench.add('float32 matmul rate, torch, 2 threads', gflops, 'GFLOP/s')
-    estimate = 100 * ALEXNET_GMAC * 2 / gflops
-    bench.add('ESTIMATE: AlexNet forward, 100 crops, at that rate', estimate * 1e3, 'ms',
-              note='lower bound from FLOPs, not a measurement; issue target 500 ms for all')
+    crops = crop_boxes(image, propose(image, settings).boxes, config.detections.context)
+    with tempfile.TemporaryDirectory() as tmp:
+        tv = Path(tmp) / 'alexnet-owt-random.pth'
+        torch.save(random_alexnet_state_dict(1000, seed=0), tv)
+        caffe = Path(tmp) / 'caffenet-random.caffemodel'
+        write_caffemodel(random_caffenet(1000, seed=0), caffe)
+        for weights, name in ((tv, 'torchvision AlexNet'), (caffe, 'CaffeNet')):
+            for precision in ('float32', 'bfloat16'):
+                classifier = load_classifier(ClassifierSpec(weights, batch_size=100,
+                                                            precision=precision))
+                booster = ObjectBooster(classifier, priors, settings, config.detections,
+                                        batch_size=100)
+                bench.add(f'{name} {precision}: {len(crops)} crops classified',
+                          time_call(lambda c=classifier: c.predict(crops), repeat=reps) * 1e3,
+                          'ms', note='random weights, real loader and preprocessing')
+                bench.add(f'frame, {name} {precision}: proposals + 100 crops + CNN + boost',
+                          time_call(lambda b=booster: b.detect(image, place='kitchen'),
+                                    repeat=reps) * 1e3, 'ms', '<= 500')
     print(f'(timed at {time.strftime("%Y-%m-%d %H:%M")}; the machine may be shared)')
     return bench.report()
 

@@ -70,7 +70,7 @@ def test_detect_needs_weights_and_says_which(image_file, tmp_path, capsys):
     weights.write_bytes(b'\0')
     assert main(['detect', str(image_file), '--place', 'kitchen', '--weights',
                  str(weights)]) == 2
-    assert "perception package's network and weight loaders" in capsys.readouterr().err
+    assert 'alexnet-owt-7be5be79.pth: refused by the restricted' in capsys.readouterr().err
     # a place without a prior fails before any weights are touched
     assert main(['detect', str(image_file), '--place', 'garage', '--weights',
                  str(weights)]) == 2

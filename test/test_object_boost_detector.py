@@ -133,8 +133,8 @@ def test_the_factory_refuses_rather_than_pretends(tmp_path):
         load_classifier(ClassifierSpec(tmp_path / 'alexnet-owt-7be5be79.pth'))
     weights = tmp_path / 'alexnet-owt-7be5be79.pth'
     weights.write_bytes(b'\0' * 16)
-    with pytest.raises(ClassifierUnavailable, match="perception package's network and weight "
-                                                    'loaders'):
+    with pytest.raises(ClassifierError, match='alexnet-owt-7be5be79.pth: refused by the '
+                                              'restricted'):
         load_classifier(ClassifierSpec(weights))
     bad_categories = tmp_path / 'categories.txt'
     bad_categories.write_text('/k/kitchen 0\n/o/office 1\n', encoding='utf-8')

@@ -1,4 +1,4 @@
-"""Node ``object_booster`` through the real middleware, its messages and image conversion."""
+"""Node ``object_booster`` through the real middleware and its messages."""
 
 from __future__ import annotations
 
@@ -34,49 +34,16 @@ def _image_msg(rgb, stamp_ns=0, encoding='rgb8', frame='camera'):
 
 # -- conversions (no middleware) --------------------------------------------------------------
 
-def test_image_conversion_of_every_supported_encoding():
-    from sensor_msgs.msg import Image
-
-    from object_boost.ros.image_conversion import (
-        ImageConversionError,
-        image_msg_from_rgb,
-        rgb_from_image_msg,
-    )
+def test_node_uses_the_shared_image_converter():
+    """The node decodes images with semantic_perception.ros.conversions (every encoding is
+    tested there); bgr8 and rgb8 give the same pixels, and an annotated image round-trips."""
+    from semantic_perception.ros.conversions import image_to_msg, rgb8_from_msg
     rgb = np.random.default_rng(0).integers(0, 255, (4, 5, 3), dtype=np.uint8)
-    np.testing.assert_array_equal(rgb_from_image_msg(_image_msg(rgb)), rgb)
-    np.testing.assert_array_equal(rgb_from_image_msg(_image_msg(rgb, encoding='bgr8')), rgb)
-    back = image_msg_from_rgb(rgb, _image_msg(rgb).header)
+    np.testing.assert_array_equal(rgb8_from_msg(_image_msg(rgb)), rgb)
+    np.testing.assert_array_equal(rgb8_from_msg(_image_msg(rgb, encoding='bgr8')), rgb)
+    back = image_to_msg(rgb, 'rgb8', 5, 'cam')
     assert back.encoding == 'rgb8' and back.step == 15
-    np.testing.assert_array_equal(rgb_from_image_msg(back), rgb)
-
-    def raw(encoding, pixels, step, bigendian=False):
-        msg = Image(height=pixels.shape[0], width=pixels.shape[1], encoding=encoding,
-                    step=step, is_bigendian=bigendian)
-        rows = pixels.reshape(pixels.shape[0], -1).view(np.uint8)
-        pad = step - rows.shape[1]
-        msg.data = np.pad(rows, ((0, 0), (0, pad))).tobytes()
-        return msg
-    rgba = np.dstack([rgb, np.full((4, 5), 9, np.uint8)])
-    np.testing.assert_array_equal(rgb_from_image_msg(raw('rgba8', rgba, 24)), rgb)
-    np.testing.assert_array_equal(rgb_from_image_msg(raw('bgra8', rgba[:, :, [2, 1, 0, 3]],
-                                                         20)), rgb)
-    grey = rgb[:, :, 0]
-    np.testing.assert_array_equal(rgb_from_image_msg(raw('mono8', grey, 8)),
-                                  np.dstack([grey] * 3))
-    deep = (grey.astype(np.uint16) << 8) | 0x7F
-    np.testing.assert_array_equal(rgb_from_image_msg(raw('mono16', deep.astype('<u2'), 10)),
-                                  np.dstack([grey] * 3))
-    np.testing.assert_array_equal(
-        rgb_from_image_msg(raw('mono16', deep.astype('>u2'), 10, bigendian=True)),
-        np.dstack([grey] * 3))
-    for msg, problem in [
-        (raw('yuv422', rgb, 15), 'unsupported image encoding'),
-        (Image(height=0, width=5, encoding='rgb8', step=15), 'zero-size'),
-        (Image(height=4, width=5, encoding='rgb8', step=12, data=b'\0' * 48), 'step 12 < width'),
-        (Image(height=4, width=5, encoding='rgb8', step=15, data=b'\0' * 50), '50 data bytes'),
-    ]:
-        with pytest.raises(ImageConversionError, match=problem):
-            rgb_from_image_msg(msg)
+    np.testing.assert_array_equal(rgb8_from_msg(back), rgb)
 
 
 def test_detections_message_round_trip():

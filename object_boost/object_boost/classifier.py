@@ -6,11 +6,9 @@ batched ``predict(crops)`` returning one probability row per crop. Preprocessing
 network input, channel order, mean) is the classifier's business, because it depends on the
 weights' convention.
 
-:func:`load_classifier` builds the real one from a :class:`ClassifierSpec`. The AlexNet network
-definitions, weight loaders and preprocessing are the perception package's (issue 3) and are
-not duplicated here; until they are wired in (:func:`_build_alexnet`), the factory refuses with
-:class:`ClassifierUnavailable` -- it never substitutes a stand-in. See docs/object_boost.md,
-"Wiring the AlexNet loaders".
+:func:`load_classifier` builds the real one from a :class:`ClassifierSpec` with the perception
+package's network definitions, weight loaders and preprocessing (``load_network``); without
+weights it refuses with :class:`ClassifierUnavailable` -- it never substitutes a stand-in.
 """
 
 from __future__ import annotations
@@ -31,6 +29,10 @@ from semantic_perception.categories import CategoryList, load_category_file, par
 IMAGENET_CLASSES = 1000
 FORMATS = ('auto', 'torchvision', 'caffe')
 DEVICES = ('cpu', 'cuda')
+PRECISIONS = ('float32', 'bfloat16')
+#: Per-channel BGR mean (0-255) of ILSVRC-2012 training images, the mean BVLC's CaffeNet
+#: subtracts (channel averages of Caffe's ``ilsvrc_2012_mean.npy``).
+IMAGENET_BGR_MEAN = (104.00698793, 116.66876762, 122.67891434)
 #: Tolerance on each probability row's sum.
 ROW_SUM_TOLERANCE = 1e-3
 _MEAN_VALUES = re.compile(r'^\s*[-+0-9.eE]+\s*,\s*[-+0-9.eE]+\s*,\s*[-+0-9.eE]+\s*$')
@@ -147,6 +149,8 @@ class ClassifierSpec:
             BVLC per-channel BGR mean), ``'B,G,R'`` values (0-255), or a ``.binaryproto`` file.
         device: ``cpu`` or ``cuda``.
         batch_size: crops per forward pass.
+        precision: ``float32`` (exact) or ``bfloat16`` (several times faster on CPUs with
+            AMX / AVX-512-BF16; probabilities differ by about 1e-3).
     """
 
     weights: Path | None = None
@@ -156,6 +160,7 @@ class ClassifierSpec:
     mean: str = ''
     device: str = 'cpu'
     batch_size: int = 50
+    precision: str = 'float32'
 
     def __post_init__(self):
         if self.format not in FORMATS:
@@ -166,6 +171,9 @@ class ClassifierSpec:
                              f'got {self.device!r}')
         if self.batch_size < 1:
             raise ValueError(f'classifier batch_size must be >= 1, got {self.batch_size}')
+        if self.precision not in PRECISIONS:
+            raise ValueError(f'classifier precision must be one of {", ".join(PRECISIONS)}, '
+                             f'got {self.precision!r}')
         if self.mean and not _MEAN_VALUES.match(self.mean) and \
                 not self.mean.endswith('.binaryproto'):
             raise ValueError(f'classifier mean must be empty, "B,G,R" or a .binaryproto file, '
@@ -214,18 +222,50 @@ def load_classifier(spec: ClassifierSpec) -> ObjectClassifier:
     return classifier
 
 
+class AlexNetClassifier:
+    """The perception package's network (:func:`semantic_perception.network.load_network`)
+    as an :class:`ObjectClassifier`: crops are warped to the network input (``squeeze``, as
+    R-CNN warps proposals) with the weights' own mean and channel order."""
+
+    def __init__(self, model, categories: CategoryList, batch_size: int):
+        self.model = model
+        self.categories = categories
+        self.batch_size = batch_size
+
+    def predict(self, crops: Sequence[np.ndarray]) -> np.ndarray:
+        return self.model.predict(list(crops), mode='squeeze', batch_size=self.batch_size).prob
+
+    def describe(self) -> str:
+        return self.model.describe()
+
+
+def _mean(spec: ClassifierSpec, fmt: str):
+    if fmt != 'caffe':
+        return None                       # torchvision: ImageNet mean/std, fixed by the layout
+    if not spec.mean:
+        return IMAGENET_BGR_MEAN          # not the loader's Places205 default
+    if spec.mean.endswith('.binaryproto'):
+        return spec.mean
+    return tuple(float(v) for v in spec.mean.split(','))
+
+
 def _build_alexnet(spec: ClassifierSpec, fmt: str, categories: CategoryList
                    ) -> ObjectClassifier:
-    """WIRING POINT (issue 3): return the perception package's ImageNet AlexNet.
+    """Load ``spec.weights`` with the perception package's loaders (no second copy of the
+    network code) and wrap it; file problems and a wrong class count are ClassifierError."""
+    from semantic_perception.network import ModelFileError, load_network
 
-    To do once semantic_perception's network and loader code lands: load ``spec.weights`` with
-    its torchvision (``fmt == 'torchvision'``) or Caffe (``'caffe'``, with ``spec.prototxt``)
-    loader, take the preprocessing for those weights (``spec.mean`` overriding the mean), run it
-    on ``spec.device``, and wrap it so that ``predict(crops)`` returns the softmax over the
-    1000 outputs and ``categories`` is ``categories``. A loader error about the class count
-    must surface as ClassifierError.
-    """
-    raise ClassifierUnavailable(
-        f'{spec.weights}: loading ImageNet AlexNet weights ({fmt}) needs the perception '
-        'package\'s network and weight loaders (issue 3), which are not wired into '
-        'object_boost yet; see docs/object_boost.md, "Wiring the AlexNet loaders"')
+    try:
+        model = load_network(spec.weights, prototxt=spec.prototxt, mean=_mean(spec, fmt),
+                             architecture='caffe' if fmt == 'caffe' else 'torchvision_alexnet',
+                             device=spec.device, precision=spec.precision, vocabulary=None)
+    except ModelFileError as exc:
+        raise ClassifierError(str(exc)) from exc
+    except ValueError as exc:                       # device / mean problems
+        raise ClassifierError(f'{spec.weights}: {exc}') from exc
+    if model.num_classes != len(categories):
+        raise ClassifierError(
+            f'{spec.weights}: the network has {model.num_classes} outputs; the object priors '
+            f'need the {len(categories)} ImageNet classes of {categories.source} (Places '
+            'weights given instead of ImageNet ones?)')
+    return AlexNetClassifier(model, categories, spec.batch_size)

@@ -21,6 +21,7 @@ from object_boost.build import BuildInputs, build_prior_table
 from object_boost.classifier import (
     DEVICES,
     FORMATS,
+    PRECISIONS,
     ClassifierError,
     ClassifierSpec,
     ClassifierUnavailable,
@@ -98,6 +99,8 @@ def _add_classifier(parser: argparse.ArgumentParser) -> None:
                        "(default: the weights' convention)")
     group.add_argument('--device', choices=DEVICES, help='cpu or cuda')
     group.add_argument('--batch-size', type=int, help='crops per forward pass')
+    group.add_argument('--precision', choices=PRECISIONS,
+                       help='float32 (exact) or bfloat16 (faster on AMX/AVX-512-BF16 CPUs)')
 
 
 def _classifier_spec(args: argparse.Namespace, base: ClassifierSpec) -> ClassifierSpec:
@@ -110,7 +113,8 @@ def _classifier_spec(args: argparse.Namespace, base: ClassifierSpec) -> Classifi
         categories=path(args.categories, base.categories),
         mean=args.mean if args.mean is not None else base.mean,
         device=args.device or base.device,
-        batch_size=args.batch_size or base.batch_size)
+        batch_size=args.batch_size or base.batch_size,
+        precision=args.precision or base.precision)
 
 
 def _name(index: int) -> str:

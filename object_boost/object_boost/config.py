@@ -12,7 +12,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from object_boost.classifier import DEVICES, FORMATS, IMAGENET_CLASSES, ClassifierSpec
+from object_boost.classifier import (
+    DEVICES,
+    FORMATS,
+    IMAGENET_CLASSES,
+    PRECISIONS,
+    ClassifierSpec,
+)
 from object_boost.priors import MODES, PlaceSceneMap
 from object_boost.proposals import ProposalSettings
 from semantic_perception.common.config import (
@@ -120,7 +126,7 @@ def _classifier(node: ConfigNode | None, base: Path) -> ClassifierSpec:
     if node is None:
         return ClassifierSpec()
     node.reject_unknown(('weights', 'format', 'prototxt', 'categories', 'mean', 'device',
-                         'batch_size'))
+                         'batch_size', 'precision'))
     mean = node.get_str('mean', '')
     if mean.endswith('.binaryproto'):
         mean_path = Path(os.path.expanduser(mean))
@@ -133,7 +139,8 @@ def _classifier(node: ConfigNode | None, base: Path) -> ClassifierSpec:
             categories=_path(node, 'categories', base),
             mean=mean,
             device=node.get_str('device', 'cpu', choices=DEVICES),
-            batch_size=node.get_int('batch_size', 50, min=1, max=4096))
+            batch_size=node.get_int('batch_size', 50, min=1, max=4096),
+            precision=node.get_str('precision', 'float32', choices=PRECISIONS))
     except ValueError as exc:
         raise node.error(str(exc)) from None
 

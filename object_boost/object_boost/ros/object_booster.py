@@ -27,6 +27,7 @@ from object_boost.classifier import (
     DEVICES,
     FORMATS,
     IMAGENET_CLASSES,
+    PRECISIONS,
     ClassifierError,
     ClassifierSpec,
     ClassifierUnavailable,
@@ -45,16 +46,17 @@ from object_boost.priors import (
 )
 from object_boost.proposals import ProposalError
 from object_boost.ros.conversions import detections_to_msg
-from object_boost.ros.image_conversion import (  # TEMPORARY, see image_conversion.py
-    ImageConversionError,
-    image_msg_from_rgb,
-    rgb_from_image_msg,
-)
 from semantic_perception.categories import CategoryFileError
 from semantic_perception.common.config import ConfigError
 from semantic_perception.common.labels import load_label_set
 from semantic_perception.common.posterior import PlacePosterior, PosteriorError
-from semantic_perception.ros.conversions import posterior_from_msg, stamp_to_ns
+from semantic_perception.images import ImageError
+from semantic_perception.ros.conversions import (
+    image_to_msg,
+    posterior_from_msg,
+    rgb8_from_msg,
+    stamp_to_ns,
+)
 from semantic_perception.ros.node_tools import NodeHealth, Param, declare_parameters, run_node
 
 NODE_NAME = 'object_booster'
@@ -64,7 +66,7 @@ STARTUP_ERRORS = (ClassifierUnavailable, ClassifierError, ConfigError, PriorTabl
 
 
 #: Input errors -> the NodeHealth kind they are counted under (the node keeps running).
-_REJECTIONS = ((ImageConversionError, 'bad_image'), (ProposalError, 'bad_image'),
+_REJECTIONS = ((ImageError, 'bad_image'), (ProposalError, 'bad_image'),
                (PosteriorError, 'bad_posterior'), (MissingPriorError, 'missing_prior'),
                (ClassifierError, 'classifier'))
 
@@ -110,6 +112,8 @@ class ObjectBoosterNode(Node):
             Param('device', spec.device, 'cpu or cuda', choices=DEVICES, read_only=True),
             Param('batch_size', spec.batch_size, 'crops per forward pass', min=1, max=4096,
                   read_only=True),
+            Param('precision', spec.precision, 'float32 (exact) or bfloat16 (faster on CPUs '
+                  'with AMX / AVX-512-BF16)', choices=PRECISIONS, read_only=True),
             Param('max_boxes', config.proposals.max_boxes, 'proposals classified per image',
                   min=1, max=10000, read_only=True),
             Param('top_k', config.detections.top_k, 'classes published per box, before '
@@ -133,7 +137,7 @@ class ObjectBoosterNode(Node):
                 weights=_path(values['weights']), format=values['format'],
                 prototxt=_path(values['prototxt']), categories=_path(values['categories']),
                 mean=values['mean'], device=values['device'],
-                batch_size=values['batch_size']))
+                batch_size=values['batch_size'], precision=values['precision']))
         max_boxes = values['max_boxes']
         proposals = config.proposals.with_max_boxes(max_boxes)
         self._booster = ObjectBooster(classifier, priors, proposals, config.detections,
@@ -189,8 +193,9 @@ class ObjectBoosterNode(Node):
     def _on_image(self, msg: Image) -> None:
         start = time.perf_counter()
         try:
-            rgb = rgb_from_image_msg(msg)
-            posterior = self._current_posterior(stamp_to_ns(msg.header.stamp))
+            rgb = rgb8_from_msg(msg)
+            stamp_ns = stamp_to_ns(msg.header.stamp)
+            posterior = self._current_posterior(stamp_ns)
             result = self._booster.detect(rgb, posterior=posterior, mode=self._mode)
         except tuple(t for t, _ in _REJECTIONS) as exc:
             self._reject(exc)
@@ -198,7 +203,7 @@ class ObjectBoosterNode(Node):
         self._detections_pub.publish(detections_to_msg(result, self._top_k, msg.header))
         if self._annotated_boxes > 0:
             drawn = annotate(rgb, result, self._annotated_boxes)
-            self._image_pub.publish(image_msg_from_rgb(drawn, msg.header))
+            self._image_pub.publish(image_to_msg(drawn, 'rgb8', stamp_ns, msg.header.frame_id))
         self.health.ok('images')
         if not result.boosted:
             self.health.ok('unboosted_images')

@@ -49,6 +49,13 @@ def load_state_dict(path: str | os.PathLike) -> dict[str, torch.Tensor]:
             obj = torch.load(path, map_location='cpu', weights_only=True, encoding='latin1')
     except pickle.UnpicklingError as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else ''
+        if 'Weights only load failed' in str(exc) and 'Unsupported global' not in str(exc) \
+                and 'Unsupported operand' in str(exc):
+            # an opcode the restricted unpickler does not accept: garbage bytes, a cut-off
+            # file, or a plain pickle.dump (protocol >= 4) rather than torch.save
+            raise ModelFileError(path, 'refused by the restricted (weights_only) unpickler: '
+                                 f'{_unsafe_detail(str(exc))} -- a corrupt or truncated '
+                                 'file, or a pickle not written by torch.save') from None
         if 'Weights only load failed' in str(exc):
             raise ModelFileError(path, 'refused: the checkpoint contains Python objects other '
                                  'than tensors and plain containers (e.g. a whole pickled '

@@ -1,0 +1,100 @@
+"""The object classifier is the perception package's AlexNet, loaded from real file formats.
+
+Small random networks with 1000 outputs are written as a torchvision ``alexnet-owt-*.pth``
+state_dict and as a BVLC-style ``.caffemodel``; no real ImageNet weights are available here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from perception_fixtures import small_alexnet_state, small_caffenet
+
+from object_boost.classifier import (
+    IMAGENET_BGR_MEAN,
+    AlexNetClassifier,
+    ClassifierError,
+    ClassifierSpec,
+    imagenet_categories,
+    load_classifier,
+)
+from semantic_perception.network import load_network
+from semantic_perception.network.caffe_io import write_caffemodel
+
+CROPS = [np.random.default_rng(i).integers(0, 256, (h, w, 3), dtype=np.uint8)
+         for i, (h, w) in enumerate([(40, 30), (227, 227), (9, 120)])]
+
+
+@pytest.fixture(scope='module')
+def torchvision_weights(tmp_path_factory):
+    path = tmp_path_factory.mktemp('w') / 'alexnet-owt-7be5be79.pth'
+    torch.save(small_alexnet_state(1000, seed=11), path)
+    return path
+
+
+@pytest.fixture(scope='module')
+def caffe_weights(tmp_path_factory):
+    path = tmp_path_factory.mktemp('w') / 'bvlc_reference_caffenet.caffemodel'
+    write_caffemodel(small_caffenet(1000, seed=12), path)
+    return path
+
+
+def test_torchvision_alexnet_is_the_perception_network(torchvision_weights):
+    classifier = load_classifier(ClassifierSpec(torchvision_weights, batch_size=2))
+    assert isinstance(classifier, AlexNetClassifier)
+    assert classifier.categories.names == imagenet_categories().names
+    probs = classifier.predict(CROPS)
+    assert probs.shape == (3, 1000) and np.allclose(probs.sum(axis=1), 1.0, atol=1e-5)
+    # what the perception loader gives for warped ("squeeze") crops (the batch split differs,
+    # so float32 rounding may too)
+    direct = load_network(torchvision_weights).predict(CROPS, 'squeeze').prob
+    np.testing.assert_allclose(probs, direct, rtol=1e-5, atol=1e-8)
+    other = load_network(torchvision_weights).predict(CROPS, 'center_crop').prob
+    assert not np.allclose(probs, other, rtol=1e-3)  # the mode matters: crops are warped
+
+
+def test_caffenet_uses_the_imagenet_mean_and_bgr(caffe_weights):
+    classifier = load_classifier(ClassifierSpec(caffe_weights, format='caffe'))
+    spec = classifier.model.spec
+    assert spec.channel_order == 'BGR' and spec.size == (227, 227)
+    np.testing.assert_allclose(spec.mean, IMAGENET_BGR_MEAN, rtol=1e-6)
+    custom = load_classifier(ClassifierSpec(caffe_weights, mean='100,110,120'))
+    np.testing.assert_allclose(custom.model.spec.mean, [100, 110, 120])
+    assert classifier.predict(CROPS).shape == (3, 1000)
+
+
+def test_bfloat16_is_close_to_float32(torchvision_weights):
+    exact = load_classifier(ClassifierSpec(torchvision_weights)).predict(CROPS)
+    fast = load_classifier(ClassifierSpec(torchvision_weights,
+                                          precision='bfloat16')).predict(CROPS)
+    assert np.abs(exact - fast).max() < 0.02
+
+
+def test_places_weights_are_refused_with_the_reason(tmp_path):
+    places = tmp_path / 'alexnet_places365.pth'
+    torch.save(small_alexnet_state(365, seed=1), places)
+    with pytest.raises(ClassifierError, match='has 365 outputs; the object priors need the '
+                                              '1000 ImageNet classes'):
+        load_classifier(ClassifierSpec(places))
+
+
+def test_truncated_caffemodel_is_a_clear_error(caffe_weights, tmp_path):
+    cut = tmp_path / 'cut.caffemodel'
+    cut.write_bytes(caffe_weights.read_bytes()[:5000])
+    with pytest.raises(ClassifierError, match='cut.caffemodel'):
+        load_classifier(ClassifierSpec(cut))
+
+
+def test_detect_cli_prints_top5_before_and_after(torchvision_weights, tmp_path, capsys):
+    import cv2
+
+    from object_boost.cli import main
+    image = np.full((120, 160, 3), 200, np.uint8)
+    image[30:90, 40:120] = (30, 30, 200)
+    path = tmp_path / 'scene.png'
+    cv2.imwrite(str(path), image)
+    assert main(['detect', str(path), '--place', 'kitchen', '--weights',
+                 str(torchvision_weights), '--max-boxes', '5']) == 0
+    out = capsys.readouterr().out
+    assert 'before' in out and 'after' in out
