@@ -27,6 +27,7 @@ setup(
         'console_scripts': [
             'semantic-perception = semantic_perception.cli:main',
             'place_categorizer = semantic_perception.ros.place_categorizer:main',
+            'place_filter = semantic_perception.ros.place_filter:main',
         ],
     },
 )

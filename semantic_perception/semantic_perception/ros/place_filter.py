@@ -1,0 +1,74 @@
+"""Node ``place_filter``: the Bayes filter alone, for place likelihoods from any classifier.
+
+Subscribes ``place_likelihood`` (sensor_msgs/JointState; the per-frame likelihood in
+``effort``, or in ``position`` when ``effort`` is empty), publishes the filtered
+``place_posterior`` and ``place_label`` exactly as ``place_categorizer`` does.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from semantic_perception.common.config import ConfigError
+from semantic_perception.common.labels import load_label_set
+from semantic_perception.common.posterior import PosteriorError
+from semantic_perception.likelihood_filter import LikelihoodFilter
+from semantic_perception.perception_config import load_perception_config
+from semantic_perception.ros.conversions import label_to_msg, posterior_from_msg, posterior_to_msg
+from semantic_perception.ros.node_tools import NodeHealth, Param, declare_parameters, run_node
+
+NODE_NAME = 'place_filter'
+
+
+class PlaceFilterNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        defaults = load_perception_config()
+        values = declare_parameters(self, [
+            Param('places_file', '', 'places YAML; empty = the shipped config/places.yaml',
+                  read_only=True),
+            Param('domain', '', 'place domain; empty = the file\'s default_domain',
+                  read_only=True),
+            Param('stay_probability', defaults.stay_probability, 'probability of staying in '
+                  'the same place from one frame to the next', min=0.0, max=0.999999,
+                  read_only=True),
+        ])
+        labels = load_label_set(values['places_file'] or None, values['domain'] or None)
+        self.filter = LikelihoodFilter(labels, values['stay_probability'])
+        self.health = NodeHealth(self)
+        self._posterior_pub = self.create_publisher(JointState, 'place_posterior', 10)
+        self._label_pub = self.create_publisher(String, 'place_label', 10)
+        self.create_subscription(JointState, 'place_likelihood', self._on_likelihood, 10)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.get_logger().info(f'filtering {len(labels)} classes of domain {labels.domain!r} '
+                               f'(stay probability {values["stay_probability"]:g})')
+
+    def _on_likelihood(self, msg: JointState) -> None:
+        try:
+            posterior = self.filter.step(posterior_from_msg(msg))
+        except PosteriorError as exc:
+            self.health.reject('bad_likelihood', str(exc))
+            return
+        self._posterior_pub.publish(posterior_to_msg(posterior))
+        self._label_pub.publish(label_to_msg(posterior.map_label))
+        self.health.ok('frames')
+
+    def _on_reset(self, _request, response):
+        self.filter.reset()
+        response.success = True
+        response.message = 'filter reset to the domain prior'
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    try:
+        run_node(lambda: PlaceFilterNode(), args)
+    except ConfigError as exc:
+        raise SystemExit(f'{NODE_NAME}: error: {exc}') from None
+
+
+if __name__ == '__main__':
+    main()

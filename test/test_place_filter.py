@@ -1,0 +1,83 @@
+"""Filtering per-frame likelihoods from any classifier: the core and the place_filter node."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import spin_until
+
+from semantic_perception.common.labels import load_label_set
+from semantic_perception.common.posterior import PlacePosterior, PosteriorError
+from semantic_perception.likelihood_filter import LikelihoodFilter
+
+LABELS = load_label_set(domain='office')
+
+
+def frame(stamp, winner, strength=0.7, names=LABELS.names, effort=True):
+    p = np.full(len(names), (1 - strength) / (len(names) - 1))
+    p[names.index(winner)] = strength
+    return PlacePosterior(stamp, 'cam', names, p, p if effort else None)
+
+
+def test_isolated_errors_are_smoothed_and_new_places_adopted():
+    filt = LikelihoodFilter(LABELS, stay_probability=0.95)
+    out = [filt.step(frame(i, 'corridor')) for i in range(20)]
+    spike = filt.step(frame(20, 'lobby'))
+    assert spike.map_label == 'corridor' and spike.ml_label == 'lobby'
+    later = [filt.step(frame(21 + i, 'office')).map_label for i in range(10)]
+    assert 'office' in later[:5] and later[-1] == 'office'
+    assert out[-1].likelihood is not None and out[-1].ml_label == 'corridor'
+
+
+def test_position_is_the_likelihood_when_effort_is_empty_and_order_is_aligned():
+    filt = LikelihoodFilter(LABELS)
+    names = tuple(reversed(LABELS.names))
+    post = filt.step(frame(1, 'kitchen', names=names, effort=False))
+    assert post.labels == LABELS.names
+    assert post.likelihood[LABELS.index('kitchen')] == pytest.approx(0.7)
+
+
+def test_stamps_going_back_reset_and_wrong_labels_are_refused():
+    filt = LikelihoodFilter(LABELS)
+    for i in range(10):
+        filt.step(frame(100 + i, 'office'))
+    filt.step(frame(5, 'office'))
+    assert filt.resets == 1 and filt.filter.frames == 1
+    with pytest.raises(PosteriorError, match='labels differ'):
+        filt.step(PlacePosterior(200, 'cam', ('a', 'b'), [0.5, 0.5]))
+
+
+@pytest.mark.ros
+def test_node_filters_likelihood_messages(ros_context):
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    from semantic_perception.ros.conversions import posterior_from_msg, posterior_to_msg
+    from semantic_perception.ros.place_filter import PlaceFilterNode
+
+    node = PlaceFilterNode(context=ros_context)
+    peer = Node('peer', context=ros_context)
+    posteriors, labels = [], []
+    peer.create_subscription(JointState, 'place_posterior',
+                             lambda m: posteriors.append(posterior_from_msg(m)), 10)
+    peer.create_subscription(String, 'place_label', lambda m: labels.append(m.data), 10)
+    pub = peer.create_publisher(JointState, 'place_likelihood', 10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    executor.add_node(peer)
+    stamp = iter(range(1, 10**6))
+    try:
+        assert spin_until(executor, lambda: len(posteriors) >= 5,
+                          each=lambda: pub.publish(posterior_to_msg(frame(next(stamp), 'lobby'))))
+        assert posteriors[-1].map_label == 'lobby' and labels[-1] == 'lobby'
+        assert posteriors[-1].probabilities.max() > 0.7  # filtered, sharper than 0.7
+        bad = posterior_to_msg(frame(next(stamp), 'lobby'))
+        bad.name = ['x'] * len(bad.name)
+        assert spin_until(executor, lambda: node.health.rejected['bad_likelihood'] > 0,
+                          each=lambda: pub.publish(bad))
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        peer.destroy_node()
