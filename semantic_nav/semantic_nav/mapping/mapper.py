@@ -1,0 +1,816 @@
+"""The semantic mapper core: odometry, scans, place posteriors and optional absolute poses in;
+a layered semantic grid on an iSAM2 pose graph out. ROS-free: the ``semantic_mapper`` node, the
+CARMEN CLI and the replay feed it the same way.
+
+Feeding (any interleaving, each stream in stamp order; the replay feeds everything in stamp
+order)::
+
+    mapper = SemanticMapper(config, labels)
+    mapper.add_odometry(stamp_ns, Pose2D(...))          # odom -> base_link
+    mapper.add_scan(LaserScan2D(...))                   # waits until odometry covers its stamp
+    mapper.add_posterior(PlacePosterior(...))           # nearest scan in time, within tolerance
+    mapper.add_absolute_pose(stamp_ns, pose, cov)       # optional localizer poses (map frame)
+    mapper.flush()                                      # end of data: decide what is pending
+    smap = mapper.snapshot(); mapper.save('out/run')
+
+What happens to a scan: its pose is the odometry interpolated at its stamp; when the robot has
+moved ``keyframes.distance`` or turned ``keyframes.angle`` since the last keyframe it becomes a
+new keyframe (odometry factor, sequential scan match against the previous keyframes, loop
+closure search against older nearby keyframes, one iSAM2 update). The scan is integrated into
+the occupancy layer when the sensor moved ``integration.min_travel`` / ``min_rotation`` since
+the last integrated scan (every keyframe scan is). A posterior is integrated along the in-view
+beams of the scan nearest to it in time. Every integration is stored with its keyframe and
+relative pose (:mod:`semantic_nav.mapping.store`); when an optimisation moves keyframes by more
+than the re-render thresholds, the affected tiles of the grid are rebuilt from the stored events.
+
+Bad input never raises out of the ``add_*`` methods except as :class:`InputRejected`
+(``.kind`` names the reason; the node counts it per kind). Rejections found later (a scan
+that never got odometry, a posterior that never got a scan) go to ``on_reject``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from semantic_nav.geometry import Pose2D, interpolate_pose, wrap_angle
+from semantic_nav.mapping.config import MappingConfig
+from semantic_nav.mapping.graph_files import between, compose
+from semantic_nav.mapping.grid import LayeredGrid, evidence_vector
+from semantic_nav.mapping.pose_graph import PoseGraph, sigmas_information
+from semantic_nav.mapping.raycast import (
+    box_tiles,
+    event_footprints,
+    mark_tile_ranges,
+    ranges_touch,
+)
+from semantic_nav.mapping.scan import LaserScan2D, beam_lengths, hit_points, sensor_angles
+from semantic_nav.mapping.scan_matching import (
+    MatchGates,
+    MatchResult,
+    ReferenceCloud,
+    match,
+    submap_points,
+    thin_points,
+)
+from semantic_nav.mapping.store import ObservationStore
+from semantic_nav.semantic_map import MapLabels, SemanticMap
+from semantic_perception.common.labels import LabelSet
+from semantic_perception.common.posterior import PlacePosterior, PosteriorError
+
+NS = 1_000_000_000
+
+
+class InputRejected(ValueError):
+    """An input was refused; ``kind`` is the diagnostics key (``scan_stale``, ...)."""
+
+    def __init__(self, kind: str, problem: str):
+        self.kind = kind
+        self.problem = problem
+        super().__init__(f'{kind}: {problem}')
+
+
+@dataclass
+class _ScanRecord:
+    """A processed scan, kept for a while for posterior association."""
+
+    stamp_ns: int
+    keyframe: int
+    rel: np.ndarray
+    """Sensor pose in the keyframe frame (3,)."""
+    odom_sensor: Pose2D
+    """Sensor pose in the odometry frame (for movement gating)."""
+    angle0: float
+    increment: float
+    lengths: np.ndarray
+    store_index: int | None = None
+
+
+@dataclass
+class _Keyframe:
+    stamp_ns: int
+    odom: Pose2D
+    points: np.ndarray
+    """(N, 2) thinned returns of the keyframe scan in the base frame."""
+    travel: float
+    """Odometry path length from the start [m]."""
+
+
+@dataclass
+class _LoopHypothesis:
+    """A loop-closure match waiting for (or having) confirmation."""
+
+    keyframe: int
+    other: int
+    result: MatchResult
+    information: np.ndarray
+    guess: np.ndarray
+    added: bool = False
+
+    def corrected(self, poses: np.ndarray) -> np.ndarray:
+        """Where this match puts ``keyframe`` in the map frame: x_other ⊕ z."""
+        return compose(poses[self.other], self.result.pose)
+
+    def agrees(self, other: _LoopHypothesis, poses: np.ndarray, distance: float,
+               angle: float) -> bool:
+        """Do both matches imply the same correction of the current estimate? Compared at
+        ``other``'s keyframe: this correction carried there by the estimate between them."""
+        if other.keyframe == self.keyframe:
+            return False  # a second view of the same scan is not independent evidence
+        here = compose(self.corrected(poses), between(poses[self.keyframe],
+                                                      poses[other.keyframe]))
+        there = other.corrected(poses)
+        return (math.hypot(here[0] - there[0], here[1] - there[1]) <= distance
+                and abs(wrap_angle(here[2] - there[2])) <= angle)
+
+
+@dataclass
+class LoopClosureEvent:
+    keyframe: int
+    other: int
+    result: MatchResult
+
+
+@dataclass
+class MapperStats:
+    accepted: Counter = field(default_factory=Counter)
+    rejected: Counter = field(default_factory=Counter)
+    rerenders: int = 0
+    full_rerenders: int = 0
+    rerender_seconds: float = 0.0
+    sequential_matches: int = 0
+    sequential_failures: int = 0
+    loop_attempts: int = 0
+    loop_inconsistent: int = 0
+
+
+def _odom_pose(p: Pose2D) -> np.ndarray:
+    return np.array([p.x, p.y, p.theta])
+
+
+class SemanticMapper:
+    """See the module docstring. ``labels`` fixes the classes (their order is the layer order
+    and posteriors are aligned to it)."""
+
+    def __init__(self, config: MappingConfig, labels: LabelSet | MapLabels,
+                 on_reject: Callable[[str, str], None] | None = None,
+                 log: Callable[[str], None] | None = None):
+        self.config = config
+        self.labels = labels if isinstance(labels, MapLabels) else MapLabels.from_label_set(
+            labels)
+        self._on_reject = on_reject
+        self._log = log or (lambda message: None)
+        self.stats = MapperStats()
+        self.loop_closures: list[LoopClosureEvent] = []
+        self._prior = np.asarray(self.labels.prior, dtype=np.float64)
+        self._reset(map_from_odom=None)
+
+    # -- state -------------------------------------------------------------------------------
+    def _reset(self, map_from_odom: np.ndarray | None) -> None:
+        cfg = self.config
+        self.grid = LayeredGrid(cfg, self.labels)
+        self.store = ObservationStore(len(self.labels))
+        self.graph = PoseGraph(cfg.pose_graph, warn=self._warn)
+        self._keyframes: list[_Keyframe] = []
+        self._rendered = np.zeros((0, 3))
+        self._map_from_odom_start = map_from_odom
+        # odometry history (stamps ascending), with the correction applied after jumps
+        self._odom_stamps: list[int] = []
+        self._odom_poses: list[Pose2D] = []
+        self._odom_correction = Pose2D()
+        self._pending_scans: deque[LaserScan2D] = deque()
+        self._pending_posteriors: list[PlacePosterior] = []
+        self._pending_poses: deque[tuple[int, Pose2D, np.ndarray | None]] = deque()
+        self._recent: deque[_ScanRecord] = deque()
+        self._last_scan_stamp = -1
+        self._last_integrated: Pose2D | None = None
+        self._last_semantic: Pose2D | None = None
+        self._last_loop_keyframe = -10**9
+        self._hypotheses: list[_LoopHypothesis] = []
+        self._prior_keyframes: set[int] = set()
+        self._jump_deltas: deque[np.ndarray] = deque(maxlen=3)
+        self._latest_pose: tuple | None = None
+        self._travel = 0.0
+        self._last_travel_pose: Pose2D | None = None
+        self._stamp_ns = 0
+        # every processed scan: stamp, keyframe, relative base pose (for trajectories)
+        self._scan_stamps: list[int] = []
+        self._scan_kf: list[int] = []
+        self._scan_rel: list[tuple[float, float, float]] = []
+
+    def clear(self) -> None:
+        """Forget the map, the keyframes and the pose graph; keep the map frame where it was
+        (the next keyframe starts at the robot's current map pose)."""
+        keep = self.map_from_odom()
+        self._reset(map_from_odom=None if keep is None else _odom_pose(keep))
+        self.grid.version += 1
+
+    def _warn(self, message: str) -> None:
+        self._log(message)
+
+    def _reject(self, kind: str, problem: str, raise_it: bool = True) -> None:
+        self.stats.rejected[kind] += 1
+        if raise_it:
+            raise InputRejected(kind, problem)
+        if self._on_reject is not None:
+            self._on_reject(kind, problem)
+
+    # -- odometry ----------------------------------------------------------------------------
+    def add_odometry(self, stamp_ns: int, pose: Pose2D) -> None:
+        """Odometry pose of the base in the odometry frame at ``stamp_ns``."""
+        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+            self._reject('odom_invalid', 'pose contains NaN or inf')
+        if self._odom_stamps and stamp_ns <= self._odom_stamps[-1]:
+            self._reject('odom_out_of_order', f'stamp {stamp_ns} ns is not after the last '
+                         f'odometry ({self._odom_stamps[-1]} ns)')
+        corrected = self._odom_correction.compose(pose)
+        if self._odom_stamps:
+            last = self._odom_poses[-1]
+            dt = (stamp_ns - self._odom_stamps[-1]) / NS
+            step = last.between(corrected)
+            speed = math.hypot(step.x, step.y) / dt
+            turn = abs(step.theta) / dt
+            a = self.config.association
+            if dt < 1.0 and (speed > a.max_linear_speed or turn > a.max_angular_speed) or \
+                    dt >= 1.0 and (math.hypot(step.x, step.y) > a.max_linear_speed * dt):
+                # a jump (reset, teleport): keep the odometry continuous, assume no motion
+                self._odom_correction = last.compose(pose.inverse())
+                corrected = last
+                self._reject('odom_jump', f'odometry jumped {math.hypot(step.x, step.y):.2f} m '
+                             f'/ {math.degrees(step.theta):.1f}° in {dt:.3f} s; treated as a '
+                             'reset (no motion assumed)', raise_it=False)
+        self._odom_stamps.append(int(stamp_ns))
+        self._odom_poses.append(corrected)
+        self.stats.accepted['odom'] += 1
+        self._trim_odometry()
+        self._drain()
+
+    def _trim_odometry(self) -> None:
+        keep_ns = int(self.config.association.history * NS)
+        oldest_needed = self._odom_stamps[-1] - keep_ns
+        if self._pending_scans:
+            oldest_needed = min(oldest_needed, self._pending_scans[0].stamp_ns)
+        cut = bisect.bisect_left(self._odom_stamps, oldest_needed) - 1
+        if cut > 64:
+            del self._odom_stamps[:cut]
+            del self._odom_poses[:cut]
+
+    def odometry_at(self, stamp_ns: int) -> Pose2D | None:
+        """Interpolated odometry pose, or the nearest sample within ``odom_tolerance``."""
+        stamps = self._odom_stamps
+        if not stamps:
+            return None
+        i = bisect.bisect_left(stamps, stamp_ns)
+        if i < len(stamps) and stamps[i] == stamp_ns:
+            return self._odom_poses[i]
+        tol = int(self.config.association.odom_tolerance * NS)
+        if 0 < i < len(stamps):
+            t0, t1 = stamps[i - 1], stamps[i]
+            return interpolate_pose(self._odom_poses[i - 1], self._odom_poses[i],
+                                    (stamp_ns - t0) / (t1 - t0))
+        if i == 0 and stamps[0] - stamp_ns <= tol:
+            return self._odom_poses[0]
+        if i == len(stamps) and stamp_ns - stamps[-1] <= tol:
+            return self._odom_poses[-1]
+        return None
+
+    # -- scans -------------------------------------------------------------------------------
+    def add_scan(self, scan: LaserScan2D) -> None:
+        """Queue a scan; it is processed once odometry reaches its stamp."""
+        laser = self.config.laser
+        if laser.frame_id and scan.frame_id != laser.frame_id:
+            self._reject('scan_frame', f'scan frame {scan.frame_id!r} is not the configured '
+                         f'laser frame {laser.frame_id!r}')
+        newest = self._pending_scans[-1].stamp_ns if self._pending_scans \
+            else self._last_scan_stamp
+        if scan.stamp_ns <= newest:
+            self._reject('scan_stale', f'stamp {scan.stamp_ns} ns is not after the previous '
+                         f'scan ({newest} ns)')
+        if self._odom_stamps and scan.stamp_ns < self._odom_stamps[0] - int(
+                self.config.association.odom_tolerance * NS):
+            self._reject('scan_stale', 'scan is older than the odometry history')
+        self._pending_scans.append(scan)
+        self.stats.accepted['scan'] += 1
+        while len(self._pending_scans) > self.config.association.max_pending:
+            old = self._pending_scans.popleft()
+            self._reject('scan_no_odometry', f'no odometry reached the scan at {old.stamp_ns} '
+                         'ns (queue full)', raise_it=False)
+        self._drain()
+
+    def _drain(self) -> None:
+        while self._pending_scans and self._odom_stamps and \
+                self._pending_scans[0].stamp_ns <= self._odom_stamps[-1]:
+            scan = self._pending_scans.popleft()
+            odom = self.odometry_at(scan.stamp_ns)
+            if odom is None:
+                self._reject('scan_no_odometry', f'no odometry around the scan at '
+                             f'{scan.stamp_ns} ns', raise_it=False)
+                continue
+            self._process_scan(scan, odom)
+        while self._pending_poses and self._odom_stamps and \
+                self._pending_poses[0][0] <= self._odom_stamps[-1]:
+            self._process_pose(*self._pending_poses.popleft())
+        self._resolve_posteriors(final=False)
+
+    def flush(self) -> None:
+        """End of input: process scans the odometry no longer reaches (within tolerance) and
+        decide every pending posterior."""
+        while self._pending_scans:
+            scan = self._pending_scans.popleft()
+            odom = self.odometry_at(scan.stamp_ns)
+            if odom is None:
+                self._reject('scan_no_odometry', f'no odometry around the scan at '
+                             f'{scan.stamp_ns} ns', raise_it=False)
+                continue
+            self._process_scan(scan, odom)
+        self._resolve_posteriors(final=True)
+
+    def _process_scan(self, scan: LaserScan2D, odom: Pose2D) -> None:
+        cfg = self.config
+        lengths, summary = beam_lengths(scan, cfg.occupancy)
+        if summary.returns + summary.no_return < cfg.laser.min_valid_beams:
+            self._reject('scan_no_valid_beams', f'{summary.returns} returns and '
+                         f'{summary.no_return} no-return beams of {scan.size} (need '
+                         f'{cfg.laser.min_valid_beams}); {summary.ignored} NaN/-inf/'
+                         'out-of-range', raise_it=False)
+            self._last_scan_stamp = scan.stamp_ns
+            return
+        self._last_scan_stamp = scan.stamp_ns
+        self._stamp_ns = max(self._stamp_ns, scan.stamp_ns)
+        self._update_travel(odom)
+        new_keyframe = self._maybe_keyframe(scan, odom, lengths)
+        kf = len(self._keyframes) - 1
+        kf_odom = self._keyframes[kf].odom
+        mount = Pose2D(*cfg.laser.mount)
+        base_rel = kf_odom.between(odom)
+        sensor_rel = base_rel.compose(mount)
+        odom_sensor = odom.compose(mount)
+        a0, inc = sensor_angles(scan, cfg.laser)
+        record = _ScanRecord(scan.stamp_ns, kf, _odom_pose(sensor_rel), odom_sensor, a0, inc,
+                             lengths)
+        self._scan_stamps.append(scan.stamp_ns)
+        self._scan_kf.append(kf)
+        self._scan_rel.append((base_rel.x, base_rel.y, base_rel.theta))
+        if new_keyframe or self._moved(self._last_integrated, odom_sensor,
+                                       cfg.integration.min_travel,
+                                       cfg.integration.min_rotation):
+            index = self._store_scan(record)
+            event = self.store.add_occupancy_event(index)
+            self._apply_live(event)
+            self._last_integrated = odom_sensor
+            self.stats.accepted['scan_integrated'] += 1
+        self._recent.append(record)
+        horizon = scan.stamp_ns - int(cfg.association.history * NS)
+        while self._recent and self._recent[0].stamp_ns < horizon:
+            self._recent.popleft()
+
+    def _update_travel(self, odom: Pose2D) -> None:
+        if self._last_travel_pose is not None:
+            self._travel += self._last_travel_pose.distance_to(odom)
+        self._last_travel_pose = odom
+
+    @staticmethod
+    def _moved(last: Pose2D | None, now: Pose2D, travel: float, rotation: float) -> bool:
+        if last is None:
+            return True
+        step = last.between(now)
+        return math.hypot(step.x, step.y) >= travel or abs(step.theta) >= rotation
+
+    def _store_scan(self, record: _ScanRecord) -> int:
+        if record.store_index is None:
+            record.store_index = self.store.add_scan(record.keyframe, record.rel, record.angle0,
+                                                     record.increment, record.lengths)
+        return record.store_index
+
+    def _apply_live(self, event: int) -> None:
+        boxes = event_footprints(self.store.ev_scan.view[event:event + 1], self.store.scan_kf.view,
+                                 self.store.scan_rel.view, self.store.scan_reach.view,
+                                 self._rendered)
+        self.grid.ensure_contains(*boxes[0])
+        self.grid.apply(self.store, np.array([event]), self._rendered)
+
+    # -- keyframes and the pose graph --------------------------------------------------------
+    def _keyframe_points(self, scan: LaserScan2D, lengths: np.ndarray) -> np.ndarray:
+        sm = self.config.scan_matching
+        pts = thin_points(hit_points(scan, lengths, self.config.laser), sm.point_spacing)
+        if len(pts) > sm.max_points:
+            pts = pts[np.linspace(0, len(pts) - 1, sm.max_points).astype(np.int64)]
+        return pts
+
+    def _maybe_keyframe(self, scan: LaserScan2D, odom: Pose2D, lengths: np.ndarray) -> bool:
+        cfg = self.config
+        if self._keyframes:
+            last = self._keyframes[-1]
+            step = last.odom.between(odom)
+            if math.hypot(step.x, step.y) < cfg.keyframes.distance and \
+                    abs(step.theta) < cfg.keyframes.angle:
+                return False
+        points = self._keyframe_points(scan, lengths)
+        keyframe = _Keyframe(scan.stamp_ns, odom, points, self._travel)
+        pg = cfg.pose_graph
+        if not self._keyframes:
+            start = self._map_from_odom_start
+            initial = _odom_pose(odom) if start is None else compose(start, _odom_pose(odom))
+            key = self.graph.add_pose(initial)
+            sigma = pg.pose_prior_sigma_max if pg.use_absolute_poses else pg.anchor_sigma
+            self.graph.add_prior(key, initial, sigmas_information(sigma), kind='anchor',
+                                 robust=False)
+            self._keyframes.append(keyframe)
+            self._attach_pending_pose(key)
+            self._optimise(loop=False)
+            return True
+        prev = len(self._keyframes) - 1
+        delta = self._keyframes[prev].odom.between(odom)
+        estimate = self.graph.estimate()
+        initial = compose(estimate[prev], _odom_pose(delta))
+        key = self.graph.add_pose(initial)
+        dist, turn = math.hypot(delta.x, delta.y), abs(delta.theta)
+        sigma = (np.asarray(pg.odometry_sigma) + dist * np.asarray(pg.odometry_sigma_per_metre)
+                 + turn * np.asarray(pg.odometry_sigma_per_radian))
+        self.graph.add_between(prev, key, delta, sigmas_information(sigma), 'odometry')
+        self._keyframes.append(keyframe)
+        if cfg.scan_matching.enabled:
+            self._sequential_match(key, np.vstack([estimate, initial[None]]))
+        self._attach_pending_pose(key)
+        self._optimise(loop=False)
+        # loop closures are searched on the updated estimate, with the new keyframe solved,
+        # so their consistency can be checked against the graph's own uncertainty
+        if cfg.loop_closure.enabled and self._search_loops(key, self.graph.estimate()):
+            self._optimise(loop=True)
+        return True
+
+    def _gates(self, loop: bool) -> MatchGates:
+        sm, lc = self.config.scan_matching, self.config.loop_closure
+        return MatchGates(sm.min_points, sm.inlier_distance,
+                          lc.min_inlier_fraction if loop else sm.min_inlier_fraction,
+                          lc.max_rmse if loop else sm.max_rmse, sm.degeneracy_ratio,
+                          lc.min_score_margin if loop else 0.0)
+
+    def _sequential_match(self, key: int, poses: np.ndarray) -> None:
+        sm = self.config.scan_matching
+        prev = key - 1
+        first = max(0, key - sm.sequential_keyframes)
+        clouds = [self._keyframes[i].points for i in range(first, key)]
+        reference = ReferenceCloud(submap_points(clouds, poses[first:key], poses[prev]),
+                                   sm.point_spacing)
+        guess = between(poses[prev], poses[key])
+        result = match(self._keyframes[key].points, reference, guess, sm.sequential_window,
+                       max(sm.point_spacing, 0.025), math.radians(0.5), sm.icp_iterations,
+                       sm.icp_max_distance, self._gates(loop=False))
+        if result.accepted:
+            # gated by fitness; Gaussian, so it averages with the odometry by their sigmas
+            self.graph.add_between(prev, key, result.pose, sigmas_information(sm.sigma),
+                                   'sequential')
+            self.stats.sequential_matches += 1
+        else:
+            self.stats.sequential_failures += 1
+
+    def _search_loops(self, key: int, poses: np.ndarray) -> bool:
+        """Match the new keyframe against the map of older nearby keyframes, in a window as
+        large as the graph's uncertainty between them; add confirmed closures."""
+        lc = self.config.loop_closure
+        self._hypotheses = [h for h in self._hypotheses
+                            if key - h.keyframe <= lc.confirm_keyframes]
+        if key - self._last_loop_keyframe < lc.cooldown_keyframes:
+            return False
+        travel_now = self._keyframes[key].travel
+        travel = np.array([k.travel for k in self._keyframes[:key]])
+        cand = np.flatnonzero(travel_now - travel >= lc.min_travel)
+        if cand.size == 0:
+            return False
+        dist = np.hypot(poses[cand, 0] - poses[key, 0], poses[cand, 1] - poses[key, 1])
+        nearest = int(cand[np.argmin(dist)])
+        cov = self.graph.relative_covariance(nearest, key)
+        sigma_xy = math.sqrt(max(float(np.linalg.eigvalsh(cov[:2, :2])[-1]), 0.0))
+        sigma_t = math.sqrt(max(float(cov[2, 2]), 0.0))
+        spread = lc.uncertainty_sigmas
+        radius = lc.search_radius + spread * sigma_xy
+        if dist.min() > radius:
+            return False
+        ref = cand[dist <= radius]
+        ref = ref[np.argsort(dist[dist <= radius], kind='stable')][:lc.max_reference_keyframes]
+        window = (float(np.clip(spread * sigma_xy, lc.window[0], lc.max_window[0])),
+                  float(np.clip(spread * sigma_xy, lc.window[1], lc.max_window[1])),
+                  float(np.clip(spread * sigma_t, lc.window[2], lc.max_window[2])))
+        hypothesis = self._try_loop(nearest, np.sort(ref), key, poses, window)
+        if hypothesis is None:
+            return False
+        partners = [h for h in self._hypotheses if h.agrees(hypothesis, poses,
+                                                           lc.confirm_distance,
+                                                           lc.confirm_angle)]
+        self._hypotheses.append(hypothesis)
+        if len(partners) < lc.confirmations:
+            return False
+        for h in (*partners, hypothesis):
+            if not h.added:
+                self._add_loop(h)
+        self._last_loop_keyframe = key
+        return True
+
+    def _try_loop(self, anchor: int, reference_keyframes: np.ndarray, key: int,
+                  poses: np.ndarray, window: tuple[float, float, float]
+                  ) -> _LoopHypothesis | None:
+        """Scan-match keyframe ``key`` against the map of ``reference_keyframes`` (in
+        ``anchor``'s frame); the hypothesis — tied to the reference keyframe nearest to the
+        matched pose — if it passes the fitness gates and the χ² consistency gate."""
+        lc, sm = self.config.loop_closure, self.config.scan_matching
+        self.stats.loop_attempts += 1
+        idx = [int(i) for i in reference_keyframes]
+        reference = ReferenceCloud(submap_points([self._keyframes[i].points for i in idx],
+                                                 poses[idx], poses[anchor]), sm.point_spacing)
+        guess = between(poses[anchor], poses[key])
+        result = match(self._keyframes[key].points, reference, guess, window,
+                       lc.coarse_resolution, lc.angle_step, sm.icp_iterations,
+                       sm.icp_max_distance, self._gates(loop=True))
+        if not result.accepted:
+            return None
+        matched = compose(poses[anchor], result.pose)
+        near = np.asarray(idx)[np.argmin(np.hypot(poses[idx, 0] - matched[0],
+                                                  poses[idx, 1] - matched[1]))]
+        other = int(near)
+        measurement = between(poses[other], matched)
+        result = replace(result, pose=measurement)
+        information = sigmas_information(lc.sigma)
+        chi2 = self.graph.consistency(other, key, measurement, information)
+        if chi2 > lc.max_chi2:
+            self.stats.loop_inconsistent += 1
+            self._log(f'loop closure {other} -> {key} rejected: inconsistent with the graph '
+                      f'(χ² {chi2:.1f} > {lc.max_chi2:g})')
+            return None
+        return _LoopHypothesis(key, other, result, information, between(poses[other],
+                                                                         poses[key]))
+
+    def _add_loop(self, h: _LoopHypothesis) -> None:
+        self.graph.add_between(h.other, h.keyframe, h.result.pose, h.information, 'loop',
+                               robust=True)
+        h.added = True
+        self.loop_closures.append(LoopClosureEvent(h.keyframe, h.other, h.result))
+        correction = float(np.hypot(*(h.result.pose[:2] - h.guess[:2])))
+        self._log(f'loop closure {h.other} -> {h.keyframe}: correction {correction:.2f} m, '
+                  f'{math.degrees(wrap_angle(h.result.pose[2] - h.guess[2])):.1f}°, inliers '
+                  f'{h.result.inlier_fraction:.2f}, rms {h.result.rmse:.3f} m')
+
+    def _optimise(self, loop: bool) -> None:
+        extra = self.config.pose_graph.extra_iterations if loop else 0
+        estimate = self.graph.update(extra_iterations=extra).copy()
+        n_old = len(self._rendered)
+        if len(estimate) > n_old:
+            self._rendered = np.vstack([self._rendered, estimate[n_old:]])
+        if n_old:
+            self._rerender(estimate[:n_old])
+
+    # -- re-rendering ------------------------------------------------------------------------
+    def _rerender(self, estimate: np.ndarray) -> None:
+        """Re-render where keyframes moved by more than the thresholds (see module doc)."""
+        rr = self.config.rerender
+        old = self._rendered[:len(estimate)]
+        shift = np.hypot(estimate[:, 0] - old[:, 0], estimate[:, 1] - old[:, 1])
+        turn = np.abs(wrap_angle(estimate[:, 2] - old[:, 2]))
+        moved = (shift > rr.translation_threshold) | (turn > rr.rotation_threshold)
+        if not np.any(moved):
+            return
+        start = time.perf_counter()
+        new_rendered = self._rendered.copy()
+        new_rendered[:len(estimate)][moved] = estimate[moved]
+        ev_kf = self.store.event_keyframes()
+        ev_all = np.arange(self.store.num_events, dtype=np.int64)
+        moved_events = ev_all[moved[ev_kf]] if len(ev_kf) else ev_all[:0]
+        if moved_events.size == 0:
+            self._rendered = new_rendered
+            return
+        st = self.store
+        new_boxes = event_footprints(st.ev_scan.view[moved_events], st.scan_kf.view,
+                                     st.scan_rel.view, st.scan_reach.view, new_rendered)
+        old_boxes = event_footprints(st.ev_scan.view[moved_events], st.scan_kf.view,
+                                     st.scan_rel.view, st.scan_reach.view, self._rendered)
+        self.grid.ensure_contains(new_boxes[:, 0].min(), new_boxes[:, 1].min(),
+                                  new_boxes[:, 2].max(), new_boxes[:, 3].max())
+        self._rendered = new_rendered
+        shift_bits = int(rr.tile_size).bit_length() - 1
+        h, w = self.grid.shape
+        tiles_shape = ((h + rr.tile_size - 1) // rr.tile_size,
+                       (w + rr.tile_size - 1) // rr.tile_size)
+        g = self.grid
+        dirty = np.zeros(tiles_shape, bool)
+        for boxes in (new_boxes, old_boxes):
+            mark_tile_ranges(box_tiles(boxes, g.origin_x, g.origin_y, g.resolution, shift_bits,
+                                       tiles_shape), dirty)
+        if dirty.mean() > rr.full_fraction:
+            g.clear()
+            g.apply(st, ev_all, self._rendered)
+            self.stats.full_rerenders += 1
+        else:
+            all_boxes = event_footprints(st.ev_scan.view, st.scan_kf.view, st.scan_rel.view,
+                                         st.scan_reach.view, self._rendered)
+            touching = ranges_touch(box_tiles(all_boxes, g.origin_x, g.origin_y, g.resolution,
+                                              shift_bits, tiles_shape), dirty)
+            g.clear_tiles(dirty, shift_bits)
+            g.apply(st, ev_all[touching], self._rendered, tile_mask=dirty,
+                    tile_shift=shift_bits)
+        self.stats.rerenders += 1
+        self.stats.rerender_seconds += time.perf_counter() - start
+
+    def rerender_all(self) -> float:
+        """Rebuild the whole grid from the stored events on the current estimate; returns the
+        seconds it took (used by the benchmark and after loading)."""
+        start = time.perf_counter()
+        estimate = self.graph.estimate()
+        self._rendered = estimate.copy()
+        st = self.store
+        ev_all = np.arange(st.num_events, dtype=np.int64)
+        if ev_all.size:
+            boxes = event_footprints(st.ev_scan.view, st.scan_kf.view, st.scan_rel.view,
+                                     st.scan_reach.view, self._rendered)
+            self.grid.ensure_contains(boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(),
+                                      boxes[:, 3].max())
+        self.grid.clear()
+        self.grid.apply(st, ev_all, self._rendered)
+        return time.perf_counter() - start
+
+    # -- posteriors --------------------------------------------------------------------------
+    def add_posterior(self, posterior: PlacePosterior) -> None:
+        """Queue a place posterior for the scan nearest to it in time."""
+        try:
+            aligned = posterior.aligned_to(self.labels.names)
+        except PosteriorError as exc:
+            self._reject('posterior_labels', str(exc))
+        tol = int(self.config.association.posterior_tolerance * NS)
+        oldest = self._recent[0].stamp_ns if self._recent else None
+        if oldest is not None and aligned.stamp_ns < oldest - tol:
+            self._reject('posterior_stale', f'stamp {aligned.stamp_ns} ns is older than the '
+                         f'scans kept ({self.config.association.history:g} s history)')
+        self._pending_posteriors.append(aligned)
+        self.stats.accepted['posterior'] += 1
+        self._pending_posteriors.sort(key=lambda p: p.stamp_ns)
+        while len(self._pending_posteriors) > self.config.association.max_pending:
+            old = self._pending_posteriors.pop(0)
+            self._reject('posterior_no_scan', f'no scan decided for the posterior at '
+                         f'{old.stamp_ns} ns (queue full)', raise_it=False)
+        self._resolve_posteriors(final=False)
+
+    def _resolve_posteriors(self, final: bool) -> None:
+        if not self._pending_posteriors:
+            return
+        tol = int(self.config.association.posterior_tolerance * NS)
+        latest = self._last_scan_stamp
+        stamps = [r.stamp_ns for r in self._recent]
+        remaining = []
+        for post in self._pending_posteriors:
+            t = post.stamp_ns
+            i = bisect.bisect_left(stamps, t)
+            best = None
+            for j in (i - 1, i):
+                if 0 <= j < len(stamps) and abs(stamps[j] - t) <= tol and (
+                        best is None or abs(stamps[j] - t) < abs(stamps[best] - t)):
+                    best = j
+            if best is not None and (final or latest >= t + abs(stamps[best] - t)):
+                self._integrate_semantic(post, self._recent[best])
+            elif best is None and (final or latest >= t + tol):
+                self._reject('posterior_no_scan', f'no scan within '
+                             f'{self.config.association.posterior_tolerance:g} s of the '
+                             f'posterior at {t} ns', raise_it=False)
+            else:
+                remaining.append(post)
+        self._pending_posteriors = remaining
+
+    def _integrate_semantic(self, post: PlacePosterior, record: _ScanRecord) -> None:
+        sem = self.config.semantic
+        if not self._moved(self._last_semantic, record.odom_sensor, sem.min_travel,
+                           sem.min_rotation):
+            self.stats.accepted['posterior_skipped_stationary'] += 1
+            return
+        index = self._store_scan(record)
+        vector = evidence_vector(post.probabilities, self._prior, sem.probability_floor)
+        event = self.store.add_semantic_event(index, vector)
+        self._apply_live(event)
+        self._last_semantic = record.odom_sensor
+        self.stats.accepted['posterior_integrated'] += 1
+
+    # -- absolute poses ----------------------------------------------------------------------
+    def add_absolute_pose(self, stamp_ns: int, pose: Pose2D,
+                          covariance: np.ndarray | None = None) -> None:
+        """A localizer's pose of the base in the map frame; ``covariance`` (3, 3) over
+        (x, y, yaw) or None for ``pose_prior_sigma``."""
+        if not self.config.pose_graph.use_absolute_poses:
+            self._reject('pose_disabled', 'absolute poses are disabled '
+                         '(pose_graph.use_absolute_poses: false)')
+        if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.theta)):
+            self._reject('pose_invalid', 'pose contains NaN or inf')
+        if covariance is not None:
+            covariance = np.asarray(covariance, dtype=np.float64)
+            if covariance.shape != (3, 3) or not np.all(np.isfinite(covariance)):
+                covariance = None
+        self._pending_poses.append((int(stamp_ns), pose, covariance))
+        self.stats.accepted['pose'] += 1
+        while len(self._pending_poses) > self.config.association.max_pending:
+            self._pending_poses.popleft()
+            self._reject('pose_no_odometry', 'pose queue full', raise_it=False)
+        self._drain()
+
+    def _pose_information(self, covariance: np.ndarray | None) -> np.ndarray:
+        pg = self.config.pose_graph
+        if covariance is None:
+            return sigmas_information(pg.pose_prior_sigma)
+        sym = 0.5 * (covariance + covariance.T)
+        w, u = np.linalg.eigh(sym)
+        if w[-1] <= 0:
+            return sigmas_information(pg.pose_prior_sigma)
+        lo = min(pg.pose_prior_sigma_min) ** 2
+        hi = max(pg.pose_prior_sigma_max) ** 2
+        w = np.clip(w, lo, hi)
+        return (u / w) @ u.T
+
+    def _process_pose(self, stamp_ns: int, pose: Pose2D, covariance) -> None:
+        odom = self.odometry_at(stamp_ns)
+        if odom is None:
+            self._reject('pose_no_odometry', f'no odometry at the pose stamp {stamp_ns} ns',
+                         raise_it=False)
+            return
+        self._latest_pose = (stamp_ns, pose, covariance, odom)
+        if self._keyframes:
+            self._attach_pending_pose(len(self._keyframes) - 1, optimise=True)
+
+    def _attach_pending_pose(self, key: int, optimise: bool = False) -> None:
+        latest = self._latest_pose
+        if latest is None or key in self._prior_keyframes:
+            return
+        stamp_ns, pose, covariance, odom = latest
+        kf = self._keyframes[key]
+        if abs(kf.stamp_ns - stamp_ns) > self.config.association.pose_tolerance * NS:
+            return
+        self._latest_pose = None
+        # transport the pose to the keyframe's stamp with the odometry in between
+        prior = pose.compose(odom.between(kf.odom))
+        estimate = self.graph.estimate()
+        current = estimate[key] if key < len(estimate) else None
+        if current is not None:
+            delta = np.array([prior.x - current[0], prior.y - current[1]])
+            if np.hypot(*delta) > self.config.pose_graph.pose_prior_max_jump:
+                self._jump_deltas.append(delta)
+                consistent = len(self._jump_deltas) == self._jump_deltas.maxlen and all(
+                    np.hypot(*(d - delta)) < 0.5 for d in self._jump_deltas)
+                if not consistent:
+                    self._reject('pose_jump', f'absolute pose {np.hypot(*delta):.2f} m from '
+                                 'the estimate', raise_it=False)
+                    return
+                self._log('absolute poses consistently disagree with the estimate: '
+                          'accepting the relocalisation')
+            self._jump_deltas.clear()
+        self.graph.add_prior(key, prior, self._pose_information(covariance))
+        self._prior_keyframes.add(key)
+        if optimise:
+            self._optimise(loop=True)
+
+    # -- results -----------------------------------------------------------------------------
+    @property
+    def num_keyframes(self) -> int:
+        return len(self._keyframes)
+
+    def keyframe_stamps(self) -> np.ndarray:
+        return np.array([k.stamp_ns for k in self._keyframes], dtype=np.int64)
+
+    def keyframe_poses(self) -> np.ndarray:
+        """(N, 3) optimised keyframe poses of the base in the map frame."""
+        return self.graph.estimate().copy()
+
+    def scan_trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps (M,), poses (M, 3)): the map pose of the base at every processed scan, on
+        the current estimate (keyframe pose ⊕ odometry since the keyframe)."""
+        if not self._scan_stamps:
+            return np.zeros(0, np.int64), np.zeros((0, 3))
+        est = self.graph.estimate()
+        poses = compose(est[np.array(self._scan_kf)], np.array(self._scan_rel))
+        return np.array(self._scan_stamps, np.int64), poses
+
+    def map_from_odom(self) -> Pose2D | None:
+        """The transform map ← odom implied by the latest keyframe (None before the first)."""
+        if not self._keyframes:
+            return None
+        est = self.graph.estimate()[-1]
+        return Pose2D(*est).compose(self._keyframes[-1].odom.inverse())
+
+    def snapshot(self) -> SemanticMap:
+        meta = {'keyframes': self.num_keyframes, 'loop_closures': len(self.loop_closures),
+                'scans_integrated': self.stats.accepted['scan_integrated'],
+                'posteriors_integrated': self.stats.accepted['posterior_integrated'],
+                'config': self.config.source}
+        return self.grid.snapshot(self._stamp_ns, meta)
+
+    @property
+    def map_version(self) -> int:
+        """Changes whenever the grid changed (to republish only when needed)."""
+        return self.grid.version
+
+    def save(self, base: str | Path):
+        """Save the map, label PNG, pose graph and trajectory (see
+        :func:`semantic_nav.mapping.outputs.save_mapping`)."""
+        from semantic_nav.mapping.outputs import save_mapping
+
+        return save_mapping(self, base)
