@@ -17,6 +17,7 @@ grid:
                             # the first scan)
   size: [20.0, 20.0]        # [m] width, height (fixed: the whole map; growing: initial size)
   grow_margin: 5.0          # [m] extra room added on the side a growing grid grows
+  crop_margin: 1.0          # [m] published/saved maps of a growing grid: observed cells + this
   max_cells: 40000000       # refuse to grow past this many cells (a runaway pose must not eat RAM)
 
 laser:

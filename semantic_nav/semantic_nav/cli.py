@@ -2,6 +2,8 @@
 
 Sub-commands:
   map-info MAP    summarise a saved semantic map (classes, size, labelled area per class)
+  map-carmen LOG  build a semantic/occupancy map from a CARMEN log (mapping.commands)
+  optimize-graph FILE   optimise a g2o/TORO pose graph (mapping.commands)
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import sys
 import numpy as np
 
 from semantic_nav.map_files import MapFileError, load_semantic_map
+from semantic_nav.mapping.commands import add_mapping_commands
 from semantic_nav.semantic_map import UNKNOWN, SemanticMap
 
 
@@ -50,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser('map-info', help='summarise a saved semantic map')
     info.add_argument('map', help='NAME.semantic.yaml, a map_server NAME.yaml, or DIR/NAME')
     info.set_defaults(func=_cmd_map_info)
+    add_mapping_commands(sub)
     return parser
 
 

@@ -5,9 +5,9 @@ Formats (one message per line, ``... ipc_timestamp ipc_hostname logger_timestamp
 
 * ``FLASER n r_1..r_n x y theta odom_x odom_y odom_theta ...`` — the old front-laser message.
   It has no field of view: the reader uses ``PARAM laser_front_laser_fov`` [rad] /
-  ``laser_front_laser_resolution`` [deg] when the log has them, else 180° over the beams
-  (``π/(n-1)`` per beam for odd ``n`` such as 181 or 361, ``π/n`` for even ``n``), starting at
-  −fov/2. The robot pose is ``odom_*``; the laser sits at ``PARAM robot_frontlaser_offset``
+  ``laser_front_laser_resolution`` [deg] when the log has them, else 180° with both ends
+  included (``fov/(n-1)`` per beam), starting at −fov/2. On the Intel log (180 beams) this
+  gives a crisper map than ``fov/n`` (fewer occupied cells with the corrected poses). The robot pose is ``odom_*``; the laser sits at ``PARAM robot_frontlaser_offset``
   [m] ahead of it.
 * ``ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r_1..r_n
   m rem_1..rem_m laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv forward_safety
@@ -110,12 +110,12 @@ def _stamp(token: str, source: Path, line: int) -> float:
 
 def _flaser_geometry(n: int, params: dict[str, str]) -> tuple[float, float]:
     fov = float(params.get('laser_front_laser_fov', math.pi))
+    default = fov / (n - 1) if n > 1 else 0.0
+    inc = default
     if 'laser_front_laser_resolution' in params:
         inc = math.radians(float(params['laser_front_laser_resolution']))
         if abs(inc * (n - 1) - fov) > abs(inc) and abs(inc * n - fov) > abs(inc):
-            inc = fov / (n - 1 if n % 2 else n)  # parameters disagree with the beam count
-    else:
-        inc = fov / (n - 1 if n % 2 else n) if n > 1 else 0.0
+            inc = default  # the parameters disagree with the beam count
     return -0.5 * fov, inc
 
 

@@ -60,6 +60,7 @@ class GridConfig:
     size: tuple[float, float] = (20.0, 20.0)
     """(width, height) [m]."""
     grow_margin: float = 5.0
+    crop_margin: float = 1.0
     max_cells: int = 40_000_000
 
     @property
@@ -69,7 +70,7 @@ class GridConfig:
     @staticmethod
     def from_node(node: ConfigNode) -> GridConfig:
         node.reject_unknown(('resolution', 'extent', 'origin', 'size', 'grow_margin',
-                             'max_cells'))
+                             'crop_margin', 'max_cells'))
         size = node.get_float_list('size', [20.0, 20.0], length=2, min=0.0)
         resolution = node.get_float('resolution', 0.05, min=0.001, max=10.0)
         if min(size) < resolution:
@@ -78,6 +79,7 @@ class GridConfig:
                           node.get_str('extent', 'growing', choices=('growing', 'fixed')),
                           tuple(node.get_float_list('origin', [-10.0, -10.0], length=2)),
                           tuple(size), node.get_float('grow_margin', 5.0, min=0.0),
+                          node.get_float('crop_margin', 1.0, min=0.0),
                           node.get_int('max_cells', 40_000_000, min=1))
 
 

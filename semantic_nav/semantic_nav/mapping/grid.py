@@ -184,12 +184,36 @@ class LayeredGrid:
         self.version += 1
 
     # -- output ------------------------------------------------------------------------------
+    def observed_bounds(self) -> tuple[slice, slice] | None:
+        """(rows, cols) slices of the cells any laser ray touched, None if none."""
+        rows = np.flatnonzero(self.known.any(axis=1))
+        if rows.size == 0:
+            return None
+        cols = np.flatnonzero(self.known.any(axis=0))
+        return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
     def snapshot(self, stamp_ns: int = 0, metadata: dict | None = None) -> SemanticMap:
-        """An immutable copy as a :class:`SemanticMap` (SemanticMap copies the arrays)."""
+        """An immutable copy as a :class:`SemanticMap` (SemanticMap copies the arrays).
+
+        A growing grid is cropped to the observed cells plus ``grid.crop_margin``, so the
+        growth margins do not end up in files and messages; a fixed grid is returned whole.
+        """
         occ = self.config.occupancy
-        return SemanticMap(self.geometry, self.labels, self.occupancy, self.known,
-                           self.layers, label_threshold=self.config.semantic
-                           .label_threshold,
+        rows, cols = slice(None), slice(None)
+        geometry = self.geometry
+        bounds = self.observed_bounds()
+        if not self.config.grid.fixed and bounds is not None:
+            m = int(math.ceil(self.config.grid.crop_margin / self.resolution))
+            h, w = self.shape
+            rows = slice(max(0, bounds[0].start - m), min(h, bounds[0].stop + m))
+            cols = slice(max(0, bounds[1].start - m), min(w, bounds[1].stop + m))
+            geometry = GridGeometry(self.resolution, self.origin_x + cols.start * self.resolution,
+                                    self.origin_y + rows.start * self.resolution,
+                                    cols.stop - cols.start, rows.stop - rows.start,
+                                    self.frame_id)
+        return SemanticMap(geometry, self.labels, self.occupancy[rows, cols],
+                           self.known[rows, cols], self.layers[:, rows, cols],
+                           label_threshold=self.config.semantic.label_threshold,
                            thresholds=OccupancyThresholds(occ.occupied_threshold,
                                                           occ.free_threshold),
                            stamp_ns=stamp_ns, metadata=dict(metadata or {}))
