@@ -103,7 +103,9 @@ loop_closure:
   min_travel: 10.0          # [m] only keyframes at least this far back along the path count
   search_radius: 3.0        # [m] ... that lie within this of the estimate, plus
   uncertainty_sigmas: 3.0   # ... this many sigmas of the graph's own relative uncertainty
-  max_reference_keyframes: 150   # nearest old keyframes that form the reference map
+  submap_keyframes: 10      # a candidate's submap: it and this many keyframes either side
+                            # (one pass through the place, so internally consistent)
+  max_candidates: 3         # submaps (separate passes) tried per keyframe, nearest first
   window: [1.0, 1.0, 10.0]  # [m, m, deg] smallest correlative search window ...
   max_window: [8.0, 8.0, 30.0]   # ... largest; in between it is uncertainty_sigmas × sigma
   coarse_resolution: 0.1    # [m] grid of the correlative search (coarse level: 4× this)
@@ -111,6 +113,8 @@ loop_closure:
   min_inlier_fraction: 0.7  # stricter than sequential matching: a wrong closure costs more
   max_rmse: 0.05
   min_score_margin: 0.05    # best correlative score must beat distinct runner-ups by this
+  max_free_space_violation: 0.1  # at most this fraction of the reference may lie where the
+                                 # new scan saw free space (catches aliased corridors)
   sigma: [0.05, 0.05, 0.02] # [m, m, rad]
   cooldown_keyframes: 5     # after a closure, skip this many keyframes before searching again
   max_chi2: 16.27           # a match must agree with the graph's own uncertainty: squared

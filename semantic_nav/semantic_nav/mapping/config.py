@@ -316,7 +316,8 @@ class LoopClosureConfig:
     search_radius: float = 3.0
     min_travel: float = 10.0
     uncertainty_sigmas: float = 3.0
-    max_reference_keyframes: int = 150
+    submap_keyframes: int = 10
+    max_candidates: int = 3
     window: tuple[float, float, float] = (1.0, 1.0, math.radians(10.0))
     max_window: tuple[float, float, float] = (8.0, 8.0, math.radians(30.0))
     coarse_resolution: float = 0.1
@@ -324,6 +325,7 @@ class LoopClosureConfig:
     min_inlier_fraction: float = 0.7
     max_rmse: float = 0.05
     min_score_margin: float = 0.05
+    max_free_space_violation: float = 0.1
     sigma: tuple[float, float, float] = (0.05, 0.05, 0.02)
     cooldown_keyframes: int = 5
     max_chi2: float = 16.27
@@ -335,9 +337,10 @@ class LoopClosureConfig:
     @staticmethod
     def from_node(node: ConfigNode) -> LoopClosureConfig:
         node.reject_unknown(('enabled', 'search_radius', 'min_travel', 'uncertainty_sigmas',
-                             'max_reference_keyframes', 'window', 'max_window',
+                             'submap_keyframes', 'max_candidates', 'window', 'max_window',
                              'coarse_resolution', 'angle_step_deg', 'min_inlier_fraction',
-                             'max_rmse', 'min_score_margin', 'sigma', 'cooldown_keyframes',
+                             'max_rmse', 'min_score_margin', 'max_free_space_violation',
+                             'sigma', 'cooldown_keyframes',
                              'max_chi2', 'confirmations', 'confirm_keyframes',
                              'confirm_distance', 'confirm_angle_deg'))
         window = _vec3(node, 'window', (1.0, 1.0, 10.0), min=0.0)
@@ -350,7 +353,8 @@ class LoopClosureConfig:
             node.get_float('search_radius', 3.0, min=0.0, min_inclusive=False),
             node.get_float('min_travel', 10.0, min=0.0),
             node.get_float('uncertainty_sigmas', 3.0, min=0.0),
-            node.get_int('max_reference_keyframes', 150, min=1),
+            node.get_int('submap_keyframes', 10, min=0),
+            node.get_int('max_candidates', 3, min=1),
             (window[0], window[1], math.radians(window[2])),
             (max_window[0], max_window[1], math.radians(max_window[2])),
             node.get_float('coarse_resolution', 0.1, min=0.01, max=1.0),
@@ -358,6 +362,7 @@ class LoopClosureConfig:
             node.get_float('min_inlier_fraction', 0.7, min=0.0, max=1.0),
             node.get_float('max_rmse', 0.05, min=0.0, min_inclusive=False),
             node.get_float('min_score_margin', 0.05, min=0.0, max=1.0),
+            node.get_float('max_free_space_violation', 0.1, min=0.0, max=1.0),
             _positive3(node, 'sigma', (0.05, 0.05, 0.02)),
             node.get_int('cooldown_keyframes', 5, min=0),
             node.get_float('max_chi2', 16.27, min=0.0, min_inclusive=False),

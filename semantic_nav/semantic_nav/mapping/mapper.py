@@ -56,9 +56,11 @@ from semantic_nav.mapping.scan_matching import (
     MatchGates,
     MatchResult,
     ReferenceCloud,
+    free_space_violation,
     match,
     submap_points,
     thin_points,
+    transform,
 )
 from semantic_nav.mapping.store import ObservationStore
 from semantic_nav.semantic_map import MapLabels, SemanticMap
@@ -99,6 +101,11 @@ class _Keyframe:
     odom: Pose2D
     points: np.ndarray
     """(N, 2) thinned returns of the keyframe scan in the base frame."""
+    angles: np.ndarray
+    """(B,) ascending beam angles of the keyframe scan in the base frame (laser at the mount
+    position) and ..."""
+    lengths: np.ndarray
+    """... their signed trace lengths, for the free-space check of loop closures."""
     travel: float
     """Odometry path length from the start [m]."""
 
@@ -149,6 +156,7 @@ class MapperStats:
     sequential_failures: int = 0
     loop_attempts: int = 0
     loop_inconsistent: int = 0
+    loop_free_space: int = 0
 
 
 def _odom_pose(p: Pose2D) -> np.ndarray:
@@ -413,7 +421,11 @@ class SemanticMapper:
                     abs(step.theta) < cfg.keyframes.angle:
                 return False
         points = self._keyframe_points(scan, lengths)
-        keyframe = _Keyframe(scan.stamp_ns, odom, points, self._travel)
+        a0, inc = sensor_angles(scan, cfg.laser)
+        angles = cfg.laser.mount[2] + a0 + inc * np.arange(scan.size)
+        order = np.argsort(angles, kind='stable')
+        keyframe = _Keyframe(scan.stamp_ns, odom, points, angles[order], lengths[order],
+                             self._travel)
         pg = cfg.pose_graph
         if not self._keyframes:
             start = self._map_from_odom_start
@@ -473,8 +485,13 @@ class SemanticMapper:
             self.stats.sequential_failures += 1
 
     def _search_loops(self, key: int, poses: np.ndarray) -> bool:
-        """Match the new keyframe against the map of older nearby keyframes, in a window as
-        large as the graph's uncertainty between them; add confirmed closures."""
+        """Match the new keyframe against submaps of older nearby keyframes, each in a window
+        as large as the graph's uncertainty between them; add confirmed closures.
+
+        A submap is a run of consecutive keyframes (one pass through a place), so it is
+        internally consistent; matching against all old keyframes at once would mix passes
+        that disagree by the very drift the closure is meant to remove.
+        """
         lc = self.config.loop_closure
         self._hypotheses = [h for h in self._hypotheses
                             if key - h.keyframe <= lc.confirm_keyframes]
@@ -486,33 +503,46 @@ class SemanticMapper:
         if cand.size == 0:
             return False
         dist = np.hypot(poses[cand, 0] - poses[key, 0], poses[cand, 1] - poses[key, 1])
-        nearest = int(cand[np.argmin(dist)])
-        cov = self.graph.relative_covariance(nearest, key)
-        sigma_xy = math.sqrt(max(float(np.linalg.eigvalsh(cov[:2, :2])[-1]), 0.0))
-        sigma_t = math.sqrt(max(float(cov[2, 2]), 0.0))
-        spread = lc.uncertainty_sigmas
-        radius = lc.search_radius + spread * sigma_xy
-        if dist.min() > radius:
+        sigma_xy, _ = self._relative_sigmas(int(cand[np.argmin(dist)]), key)
+        near = np.sort(cand[dist <= lc.search_radius + lc.uncertainty_sigmas * sigma_xy])
+        if near.size == 0:
             return False
-        ref = cand[dist <= radius]
-        ref = ref[np.argsort(dist[dist <= radius], kind='stable')][:lc.max_reference_keyframes]
-        window = (float(np.clip(spread * sigma_xy, lc.window[0], lc.max_window[0])),
-                  float(np.clip(spread * sigma_xy, lc.window[1], lc.max_window[1])),
-                  float(np.clip(spread * sigma_t, lc.window[2], lc.max_window[2])))
-        hypothesis = self._try_loop(nearest, np.sort(ref), key, poses, window)
-        if hypothesis is None:
-            return False
-        partners = [h for h in self._hypotheses if h.agrees(hypothesis, poses,
-                                                           lc.confirm_distance,
-                                                           lc.confirm_angle)]
-        self._hypotheses.append(hypothesis)
-        if len(partners) < lc.confirmations:
-            return False
-        for h in (*partners, hypothesis):
-            if not h.added:
-                self._add_loop(h)
-        self._last_loop_keyframe = key
-        return True
+        runs = np.split(near, np.flatnonzero(np.diff(near) > 1) + 1)
+        distance = dict(zip(cand.tolist(), dist.tolist()))
+        anchors = sorted((min(run.tolist(), key=distance.get) for run in runs),
+                         key=distance.get)[:lc.max_candidates]
+        last_eligible = int(cand[-1])
+        for anchor in anchors:
+            sigma_xy, sigma_t = self._relative_sigmas(anchor, key)
+            if distance[anchor] > lc.search_radius + lc.uncertainty_sigmas * sigma_xy:
+                continue
+            spread = lc.uncertainty_sigmas
+            window = (float(np.clip(spread * sigma_xy, lc.window[0], lc.max_window[0])),
+                      float(np.clip(spread * sigma_xy, lc.window[1], lc.max_window[1])),
+                      float(np.clip(spread * sigma_t, lc.window[2], lc.max_window[2])))
+            submap = np.arange(max(0, anchor - lc.submap_keyframes),
+                               min(last_eligible, anchor + lc.submap_keyframes) + 1)
+            hypothesis = self._try_loop(anchor, submap, key, poses, window)
+            if hypothesis is None:
+                continue
+            partners = [h for h in self._hypotheses if h.agrees(hypothesis, poses,
+                                                               lc.confirm_distance,
+                                                               lc.confirm_angle)]
+            self._hypotheses.append(hypothesis)
+            if len(partners) < lc.confirmations:
+                return False
+            for h in (*partners, hypothesis):
+                if not h.added:
+                    self._add_loop(h)
+            self._last_loop_keyframe = key
+            return True
+        return False
+
+    def _relative_sigmas(self, i: int, j: int) -> tuple[float, float]:
+        """(position sigma [m], heading sigma [rad]) of x_i⁻¹ ⊕ x_j from iSAM2's marginals."""
+        cov = self.graph.relative_covariance(i, j)
+        return (math.sqrt(max(float(np.linalg.eigvalsh(cov[:2, :2])[-1]), 0.0)),
+                math.sqrt(max(float(cov[2, 2]), 0.0)))
 
     def _try_loop(self, anchor: int, reference_keyframes: np.ndarray, key: int,
                   poses: np.ndarray, window: tuple[float, float, float]
@@ -530,6 +560,17 @@ class SemanticMapper:
                        lc.coarse_resolution, lc.angle_step, sm.icp_iterations,
                        sm.icp_max_distance, self._gates(loop=True))
         if not result.accepted:
+            return None
+        # the reference must not lie in space the new scan saw free (aliasing check); the
+        # laser sits at the mount, the check is done from there
+        mount = np.asarray(self.config.laser.mount)
+        sensor = compose(result.pose, mount)
+        inv = between(sensor, np.zeros(3))
+        local = transform(reference.points, inv)
+        violation, considered = free_space_violation(
+            self._keyframes[key].angles - mount[2], self._keyframes[key].lengths, local)
+        if violation > lc.max_free_space_violation:
+            self.stats.loop_free_space += 1
             return None
         matched = compose(poses[anchor], result.pose)
         near = np.asarray(idx)[np.argmin(np.hypot(poses[idx, 0] - matched[0],

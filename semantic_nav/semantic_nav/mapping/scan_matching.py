@@ -144,7 +144,7 @@ def _correlate(field, x0, y0, res, qx, qy, cx, cy, thetas, half_x, half_y, strid
 #: on the fine field max-filtered over the same extent (an upper bound of the fine scores).
 COARSE_STRIDE = 4
 #: Coarse hypotheses refined at full resolution.
-REFINE_TOP = 16
+REFINE_TOP = 24
 
 
 def correlative_search(query: np.ndarray, reference: ReferenceCloud, centre: np.ndarray,
@@ -187,10 +187,16 @@ def correlative_search(query: np.ndarray, reference: ReferenceCloud, centre: np.
     chx, chy = -(-half_x // k), -(-half_y // k)
     coarse = _correlate(upper, x0, y0, resolution, qx, qy, float(centre[0]), float(centre[1]),
                         thetas, chx, chy, k)
-    order = np.argsort(coarse, axis=None)[::-1][:REFINE_TOP]
+    # refine the best coarse cells, suppressing the neighbours of each one picked so the
+    # refined hypotheses are spread out: their fine scores measure ambiguity honestly
+    work = coarse.copy()
     found = []
-    for flat in order:
-        t, j, i = np.unravel_index(int(flat), coarse.shape)
+    for _ in range(REFINE_TOP):
+        flat = int(np.argmax(work))
+        t, j, i = np.unravel_index(flat, work.shape)
+        if work[t, j, i] <= 0:
+            break
+        work[max(0, t - 3):t + 4, max(0, j - 2):j + 3, max(0, i - 2):i + 3] = -1.0
         cx = centre[0] + (i - chx) * k * resolution + 0.5 * (k - 1) * resolution
         cy = centre[1] + (j - chy) * k * resolution + 0.5 * (k - 1) * resolution
         ts = thetas[max(0, t - 1):t + 2]
@@ -299,3 +305,36 @@ def submap_points(clouds: list[np.ndarray], poses: np.ndarray, frame: np.ndarray
                     frame[0] * math.sin(frame[2]) - frame[1] * math.cos(frame[2]), -frame[2]])
     out = [transform(c, compose(inv, p)) for c, p in zip(clouds, poses) if len(c)]
     return np.concatenate(out) if out else np.zeros((0, 2))
+
+
+def free_space_violation(angles: np.ndarray, lengths: np.ndarray, points: np.ndarray,
+                         margin: float = 0.3, min_range: float = 0.3) -> tuple[float, int]:
+    """(fraction, count) of reference ``points`` (M, 2), given in the query sensor's frame,
+    that the query scan saw *through*: along the nearest beam the query measured (or, without
+    a return, cleared) farther than the point plus ``margin``.
+
+    At a correct alignment only moved objects and glass do that; at an aliased one (a
+    corridor matched one door further) many reference points fall into space the query
+    scan saw free. ``angles`` (N,) ascending beam angles [rad], ``lengths`` signed as in
+    :func:`semantic_nav.mapping.scan.beam_lengths`.
+    """
+    if len(points) == 0 or len(angles) < 2:
+        return 0.0, 0
+    rho = np.hypot(points[:, 0], points[:, 1])
+    phi = np.arctan2(points[:, 1], points[:, 0])
+    step = float(np.median(np.diff(angles)))
+    span = angles[-1] - angles[0] + step
+    rel = (phi - angles[0]) % (2 * math.pi)
+    index = np.rint(rel / step).astype(np.int64)
+    full_turn = span >= 2 * math.pi - 1e-6
+    index = index % len(angles) if full_turn else index
+    inside = (index >= 0) & (index < len(angles)) & (rho >= min_range)
+    if not full_turn:
+        inside &= rel <= span
+    if not np.any(inside):
+        return 0.0, 0
+    seen = np.abs(lengths[index[inside]]).astype(np.float64)
+    valid = seen > 0
+    violated = valid & (seen > rho[inside] + margin)
+    considered = int(np.count_nonzero(valid))
+    return (float(np.count_nonzero(violated)) / considered if considered else 0.0), considered
