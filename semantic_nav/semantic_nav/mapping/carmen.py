@@ -7,8 +7,9 @@ Formats (one message per line, ``... ipc_timestamp ipc_hostname logger_timestamp
   It has no field of view: the reader uses ``PARAM laser_front_laser_fov`` [rad] /
   ``laser_front_laser_resolution`` [deg] when the log has them, else 180° with both ends
   included (``fov/(n-1)`` per beam), starting at −fov/2. On the Intel log (180 beams) this
-  gives a crisper map than ``fov/n`` (fewer occupied cells with the corrected poses). The robot pose is ``odom_*``; the laser sits at ``PARAM robot_frontlaser_offset``
-  [m] ahead of it.
+  gives a crisper map than ``fov/n`` (fewer occupied cells with the corrected poses). The
+  robot pose is ``odom_*``; the laser sits at ``PARAM robot_frontlaser_offset`` [m] ahead of
+  it.
 * ``ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r_1..r_n
   m rem_1..rem_m laser_x laser_y laser_theta robot_x robot_y robot_theta tv rv forward_safety
   side_safety turn_axis ...`` — carries its own geometry; the laser mount is robot⁻¹ ⊕ laser.
@@ -17,9 +18,9 @@ Formats (one message per line, ``... ipc_timestamp ipc_hostname logger_timestamp
 Range conventions: readings at or above the laser's maximum are "no return" (SICK codes such as
 81.91 m; CARMEN's ``robot_front_laser_max`` or ``range_max`` given to the reader, default 50 m).
 
-Time stamps are the ``ipc_timestamp`` field [s]. Some published logs print them with six
-significant digits (``1.13486e+09``), which cannot order messages: when the scan stamps are not
-strictly increasing the reader replaces them with ``index × synthetic_period`` and says so in
+Time stamps are the ``ipc_timestamp`` field [s], converted to integer nanoseconds exactly.
+Some published logs print them with six significant digits (``1.13486e+09``), which cannot
+order messages: when the scan stamps are not strictly increasing the reader replaces them with ``index × synthetic_period`` and says so in
 :attr:`CarmenLog.synthetic_stamps` (ODOM lines are then unusable and dropped).
 """
 
@@ -98,14 +99,19 @@ def _floats(tokens: list[str], what: str, source: Path, line: int) -> list[float
     return values
 
 
-def _stamp(token: str, source: Path, line: int) -> float:
+def _stamp(token: str, source: Path, line: int) -> int:
+    """Seconds as printed -> integer nanoseconds, exactly for plain decimals (a float would
+    lose the microseconds of an epoch stamp)."""
+    whole, dot, frac = token.partition('.')
+    if whole.isdigit() and (not dot or frac.isdigit()):
+        return int(whole) * NS_PER_S + int((frac + '000000000')[:9] or 0)
     try:
         value = float(token)
     except ValueError as exc:
         raise CarmenError(source, line, f'bad time stamp {token!r}') from exc
     if not math.isfinite(value) or value < 0:
         raise CarmenError(source, line, f'bad time stamp {token!r}')
-    return value
+    return int(round(value * NS_PER_S))
 
 
 def _flaser_geometry(n: int, params: dict[str, str]) -> tuple[float, float]:
@@ -166,17 +172,16 @@ def read_carmen_log(path: str | os.PathLike, range_max: float | None = None,
     scans = []
     for index, (stamp, ranges, a0, inc, max_range, robot, mount, number) in \
             enumerate(raw_scans):
-        t = index * synthetic_period if synthetic else stamp
+        t = int(round(index * synthetic_period * NS_PER_S)) if synthetic else stamp
         mount = mount if mount is not None else Pose2D(offset, 0.0, 0.0)
         top = max_range if max_range is not None else laser_max
         try:
-            scan = LaserScan2D(int(round(t * NS_PER_S)), frame_id, a0, inc, range_min, top,
+            scan = LaserScan2D(t, frame_id, a0, inc, range_min, top,
                                np.asarray(ranges, np.float32))
         except ScanError as exc:
             raise CarmenError(path, number, f'bad laser message: {exc}') from exc
         scans.append(CarmenScan(scan, robot, mount, number))
-    odom = [] if synthetic else [CarmenOdometry(int(round(t * NS_PER_S)), p, n)
-                                 for t, p, n in odometry]
+    odom = [] if synthetic else [CarmenOdometry(t, p, n) for t, p, n in odometry]
     return CarmenLog(scans, odom, params, skipped, synthetic, str(path))
 
 

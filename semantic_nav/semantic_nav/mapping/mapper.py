@@ -658,12 +658,13 @@ class SemanticMapper:
         self.stats.rerenders += 1
         self.stats.rerender_seconds += time.perf_counter() - start
 
-    def rerender_all(self) -> float:
-        """Rebuild the whole grid from the stored events on the current estimate; returns the
-        seconds it took (used by the benchmark and after loading)."""
+    def rerender_all(self, use_estimate: bool = True) -> float:
+        """Rebuild the whole grid from the stored events on the current estimate (or, with
+        ``use_estimate=False``, on the poses the grid was last rendered with, which must give
+        back exactly the current grid); returns the seconds it took."""
         start = time.perf_counter()
-        estimate = self.graph.estimate()
-        self._rendered = estimate.copy()
+        if use_estimate:
+            self._rendered = self.graph.estimate().copy()
         st = self.store
         ev_all = np.arange(st.num_events, dtype=np.int64)
         if ev_all.size:

@@ -67,7 +67,7 @@ def condition_information(information: np.ndarray, max_condition: float,
     problems = []
     if asym > 1e-9 * top:
         problems.append(f'not symmetric (max |I - Iᵀ| = {asym:.3g})')
-    low = max(float(w[0]), floor * top)
+    low = float(w[0]) if w[0] > 0 else floor * top
     if w[0] <= 0:
         problems.append(f'not positive definite (eigenvalues {w[0]:.3g} .. {top:.3g})')
     if top / low > max_condition:
