@@ -20,8 +20,9 @@ Range conventions: readings at or above the laser's maximum are "no return" (SIC
 
 Time stamps are the ``ipc_timestamp`` field [s], converted to integer nanoseconds exactly.
 Some published logs print them with six significant digits (``1.13486e+09``), which cannot
-order messages: when the scan stamps are not strictly increasing the reader replaces them with ``index × synthetic_period`` and says so in
-:attr:`CarmenLog.synthetic_stamps` (ODOM lines are then unusable and dropped).
+order messages: when the scan stamps are not strictly increasing the reader replaces them
+with ``index × synthetic_period`` and says so in :attr:`CarmenLog.synthetic_stamps` (ODOM
+lines are then unusable and dropped).
 """
 
 from __future__ import annotations
