@@ -3,7 +3,7 @@
 from setuptools import find_packages, setup
 
 PACKAGE = 'semantic_nav'
-CONFIG_FILES: list[str] = []
+CONFIG_FILES: list[str] = ['../config/mapping.yaml']
 
 setup(
     name=PACKAGE,
@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'semantic-nav = semantic_nav.cli:main',
+            'semantic_mapper = semantic_nav.ros.semantic_mapper:main',
         ],
     },
 )

@@ -1,0 +1,100 @@
+"""Message <-> core conversions of the semantic mapper: laser scans, odometry, localizer poses
+and the label visualisation.
+
+Each message is converted once, here; the core sees only
+:class:`~semantic_nav.mapping.scan.LaserScan2D`, :class:`~semantic_nav.geometry.Pose2D`,
+stamps in nanoseconds and numpy arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import Point, PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import LaserScan
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from semantic_nav.geometry import Pose2D
+from semantic_nav.mapping.scan import LaserScan2D, ScanError
+from semantic_nav.ros.conversions import MessageError, pose2d_from_msg
+from semantic_nav.semantic_map import UNKNOWN, SemanticMap
+from semantic_perception.ros.conversions import ns_to_stamp, stamp_to_ns
+
+LABELS_TOPIC = 'semantic_map/labels'
+TRAJECTORY_TOPIC = 'semantic_map/trajectory'
+
+
+def scan_from_msg(msg: LaserScan) -> LaserScan2D:
+    """``sensor_msgs/LaserScan`` -> LaserScan2D; MessageError naming the problem."""
+    n = len(msg.ranges)
+    if len(msg.intensities) not in (0, n):
+        raise MessageError(f'{len(msg.intensities)} intensities for {n} ranges')
+    if n > 1 and msg.angle_increment != 0 and all(
+            math.isfinite(v) for v in (msg.angle_min, msg.angle_max, msg.angle_increment)):
+        end = msg.angle_min + msg.angle_increment * (n - 1)
+        if abs(end - msg.angle_max) > 1.5 * abs(msg.angle_increment) + 1e-6:
+            raise MessageError(f'{n} ranges from angle_min {msg.angle_min:.4f} by '
+                               f'{msg.angle_increment:.6f} end at {end:.4f}, not at angle_max '
+                               f'{msg.angle_max:.4f}')
+    try:
+        return LaserScan2D(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                           float(msg.angle_min), float(msg.angle_increment),
+                           float(msg.range_min), float(msg.range_max),
+                           np.frombuffer(msg.ranges, dtype=np.float32) if n else np.zeros(0))
+    except ScanError as exc:
+        raise MessageError(str(exc)) from exc
+
+
+def odometry_from_msg(msg: Odometry) -> tuple[int, Pose2D]:
+    """(stamp_ns, pose of the child frame in the odometry frame)."""
+    return stamp_to_ns(msg.header.stamp), pose2d_from_msg(msg.pose.pose)
+
+
+def pose_with_covariance_from_msg(msg: PoseWithCovarianceStamped
+                                  ) -> tuple[int, Pose2D, np.ndarray | None]:
+    """(stamp_ns, pose, (3, 3) covariance over x, y, yaw or None if it is all zeros)."""
+    cov = np.asarray(msg.pose.covariance, dtype=np.float64).reshape(6, 6)
+    planar = cov[np.ix_([0, 1, 5], [0, 1, 5])]
+    return (stamp_to_ns(msg.header.stamp), pose2d_from_msg(msg.pose.pose),
+            None if not np.any(planar) else planar)
+
+
+def labels_marker_array(smap: SemanticMap, namespace: str = 'semantic_labels',
+                        alpha: float = 0.6, max_points: int = 200_000) -> MarkerArray:
+    """One ``CUBE_LIST`` marker per class at the centres of its labelled cells (class colours),
+    after a ``DELETEALL`` so classes that lost their cells disappear. At most ``max_points``
+    cubes in all (every n-th cell beyond that), to keep RViz responsive."""
+    out = MarkerArray()
+    clear = Marker()
+    clear.header.frame_id = smap.geometry.frame_id
+    clear.action = Marker.DELETEALL
+    out.markers.append(clear)
+    labels = smap.label_map()
+    total = int(np.count_nonzero(labels != UNKNOWN))
+    stride = max(1, math.ceil(total / max_points)) if total else 1
+    g = smap.geometry
+    for k, name in enumerate(smap.labels.names):
+        rows, cols = np.nonzero(labels == k)
+        if rows.size == 0:
+            continue
+        rows, cols = rows[::stride], cols[::stride]
+        x, y = g.cell_to_world(rows, cols)
+        marker = Marker()
+        marker.header.frame_id = g.frame_id
+        marker.header.stamp = ns_to_stamp(smap.stamp_ns)
+        marker.ns = namespace
+        marker.id = k
+        marker.type = Marker.CUBE_LIST
+        marker.action = Marker.ADD
+        marker.pose.orientation.w = 1.0
+        marker.scale.x = marker.scale.y = float(g.resolution) * (stride ** 0.5)
+        marker.scale.z = 0.02
+        r, gr, b = (float(v) / 255.0 for v in smap.labels.colours[k])
+        marker.color = ColorRGBA(r=r, g=gr, b=b, a=float(alpha))
+        marker.points = [Point(x=float(px), y=float(py), z=0.0) for px, py in zip(x, y)]
+        marker.text = smap.labels.display_names[k]
+        out.markers.append(marker)
+    return out

@@ -1,0 +1,157 @@
+"""The semantic_mapper node through the real middleware: LaserScan + Odometry + posterior
+messages in, the map topics out, services, and bad input counted while the node keeps going."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import spin_until
+
+from semantic_nav.geometry import Pose2D, quaternion_from_yaw
+from semantic_nav.mapping import synthetic as syn
+from semantic_perception.common.labels import load_label_set
+
+pytestmark = pytest.mark.ros
+
+OFFICE = load_label_set(domain='office')
+
+
+def _scan_msg(scan, frame='laser'):
+    from sensor_msgs.msg import LaserScan
+
+    from semantic_perception.ros.conversions import ns_to_stamp
+
+    msg = LaserScan()
+    msg.header.stamp = ns_to_stamp(scan.stamp_ns)
+    msg.header.frame_id = frame
+    msg.angle_min = scan.angle_min
+    msg.angle_increment = scan.angle_increment
+    msg.angle_max = scan.angle_min + scan.angle_increment * (scan.size - 1)
+    msg.range_min, msg.range_max = scan.range_min, scan.range_max
+    msg.ranges = scan.ranges.tolist()
+    return msg
+
+
+def _odom_msg(stamp_ns, pose: Pose2D):
+    from nav_msgs.msg import Odometry
+
+    from semantic_perception.ros.conversions import ns_to_stamp
+
+    msg = Odometry()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = 'odom'
+    msg.child_frame_id = 'base_link'
+    msg.pose.pose.position.x, msg.pose.pose.position.y = pose.x, pose.y
+    qx, qy, qz, qw = quaternion_from_yaw(pose.theta)
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = qx, qy, qz, qw
+    return msg
+
+
+def test_node_builds_a_map_from_messages(ros_context, tmp_path):
+    from nav_msgs.msg import OccupancyGrid, Odometry, Path
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState, LaserScan
+    from std_srvs.srv import Empty, Trigger
+    from visualization_msgs.msg import MarkerArray
+
+    from semantic_nav.ros.conversions import LATCHED_QOS, semantic_map_from_msgs
+    from semantic_nav.ros.semantic_mapper import SemanticMapperNode
+    from semantic_nav.semantic_map import MapLabels
+    from semantic_perception.common.posterior import PlacePosterior
+    from semantic_perception.ros.conversions import posterior_to_msg
+
+    node = SemanticMapperNode(context=ros_context, parameter_overrides=[
+        Parameter('domain', value='office'), Parameter('publish_period', value=0.2),
+        Parameter('save_path', value=str(tmp_path / 'saved' / 'office'))])
+    robot = Node('robot', context=ros_context)
+    scan_pub = robot.create_publisher(LaserScan, 'scan', 50)
+    odom_pub = robot.create_publisher(Odometry, 'odom', 50)
+    post_pub = robot.create_publisher(JointState, 'place_posterior', 50)
+    grids: dict[str, OccupancyGrid] = {}
+    markers: list[MarkerArray] = []
+    paths: list[Path] = []
+    robot.create_subscription(OccupancyGrid, 'semantic_map/occupancy',
+                              lambda m: grids.__setitem__('occupancy', m), LATCHED_QOS)
+    for name in OFFICE.names:
+        robot.create_subscription(OccupancyGrid, f'semantic_map/layer/{name}',
+                                  lambda m, n=name: grids.__setitem__(n, m), LATCHED_QOS)
+    robot.create_subscription(MarkerArray, 'semantic_map/labels', markers.append, LATCHED_QOS)
+    robot.create_subscription(Path, 'semantic_map/trajectory', paths.append, LATCHED_QOS)
+    save = robot.create_client(Trigger, 'semantic_mapper/save_map')
+    clear = robot.create_client(Empty, 'semantic_mapper/clear')
+
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    executor.add_node(robot)
+    world = syn.corridor_loop_world()
+    path = syn.loop_path(laps=0.15, step=0.1)
+    try:
+        assert spin_until(executor, lambda: scan_pub.get_subscription_count() > 0
+                          and post_pub.get_subscription_count() > 0)
+        rng = np.random.default_rng(0)
+        for i, p in enumerate(path):
+            t = (i + 1) * 100_000_000
+            pose = Pose2D(*p)
+            odom_pub.publish(_odom_msg(t, pose))
+            scan_pub.publish(_scan_msg(syn.simulate_scan(world, pose, t, beams=180,
+                                                         range_max=15.0, rng=rng)))
+            post_pub.publish(posterior_to_msg(syn.region_posterior(world, pose, OFFICE.names,
+                                                                   t)))
+            # the scan topic is best effort (sensor QoS): let each scan arrive before the next
+            spin_until(executor, lambda n=i: node.health.counts['scan'] > n
+                       and node.health.counts['posterior'] > n, timeout_s=2.0)
+        # bad input: mismatched intensities, a NaN-only scan, a posterior of other classes
+        bad = _scan_msg(syn.simulate_scan(world, Pose2D(*path[-1]), 10**10, beams=180))
+        bad.intensities = [1.0, 2.0]
+        scan_pub.publish(bad)
+        nan_scan = _scan_msg(syn.simulate_scan(world, Pose2D(*path[-1]), 10**10 + 1,
+                                               beams=180))
+        nan_scan.ranges = [math.nan] * 180
+        scan_pub.publish(nan_scan)
+        executor.spin_once(timeout_sec=0.05)
+        odom_pub.publish(_odom_msg(10**10 + 2, Pose2D(*path[-1])))
+        post_pub.publish(posterior_to_msg(PlacePosterior(10**10, 'camera', ('a', 'b'),
+                                                         np.array([0.5, 0.5]))))
+
+        def mapped() -> bool:
+            used = node.mapper.stats.accepted
+            return (used['posterior_integrated'] + used['posterior_skipped_stationary']
+                    > 0.8 * len(path) and used['posterior_integrated'] > 0.3 * len(path)
+                    and node.health.rejected['scan_malformed'] >= 1
+                    and node.health.rejected['posterior_labels'] >= 1
+                    and node.health.rejected['scan_no_valid_beams'] >= 1)
+        assert spin_until(executor, mapped, timeout_s=20.0), (
+            len(path), node.mapper.stats, dict(node.health.counts), dict(node.health.rejected))
+        assert spin_until(executor, lambda: 'occupancy' in grids and len(grids) == 1 + len(
+            OFFICE) and markers and paths and grids['occupancy'].info.width > 0 and
+            node._published_version == node.mapper.map_version and
+            len(paths[-1].poses) == node.mapper.num_keyframes, timeout_s=10.0)
+        smap = semantic_map_from_msgs(grids['occupancy'], {n: grids[n] for n in OFFICE.names},
+                                      MapLabels.from_label_set(OFFICE))
+        labels = smap.label_map()
+        corridor = OFFICE.index('corridor')
+        assert np.count_nonzero(labels == corridor) > 500        # the bottom leg is corridor
+        assert np.count_nonzero(smap.occupancy_state() == 100) > 100
+        cubes = {m.text: len(m.points) for m in markers[-1].markers if m.points}
+        assert cubes.get('corridor', 0) == np.count_nonzero(labels == corridor)
+        # save through the service
+        assert save.wait_for_service(timeout_sec=5.0)
+        future = save.call_async(Trigger.Request())
+        assert spin_until(executor, future.done)
+        assert future.result().success, future.result().message
+        assert (tmp_path / 'saved' / 'office.semantic.yaml').is_file()
+        assert (tmp_path / 'saved' / 'office.labels.png').is_file()
+        # clear: an empty map is published at once
+        grids.clear()
+        future = clear.call_async(Empty.Request())
+        assert spin_until(executor, lambda: future.done() and 'occupancy' in grids)
+        assert not any(v >= 0 for v in grids['occupancy'].data)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        robot.destroy_node()
