@@ -76,7 +76,7 @@ def labels_marker_array(smap: SemanticMap, namespace: str = 'semantic_labels',
     total = int(np.count_nonzero(labels != UNKNOWN))
     stride = max(1, math.ceil(total / max_points)) if total else 1
     g = smap.geometry
-    for k, name in enumerate(smap.labels.names):
+    for k in range(len(smap.labels)):
         rows, cols = np.nonzero(labels == k)
         if rows.size == 0:
             continue
