@@ -45,12 +45,12 @@ semantic:
   clamp_max: 3.5
   probability_floor: 1.0e-6 # posterior entries are clipped to [floor, 1 - floor] before logit
   label_threshold: 0.5      # label map: a cell gets its best class if p >= this, else unknown
-  min_travel: 0.1           # [m] integrate a posterior only after the camera moved this far ...
-  min_rotation_deg: 5.0     # ... or turned this much since the last one (0 and 0 = every one)
+  min_travel: 0.2           # [m] integrate a posterior only after the camera moved this far ...
+  min_rotation_deg: 10.0    # ... or turned this much since the last one (0 and 0 = every one)
 
 integration:
-  min_travel: 0.1           # [m] integrate a scan into the occupancy only after this much travel
-  min_rotation_deg: 5.0     # ... or this much rotation since the last integrated scan
+  min_travel: 0.2           # [m] integrate a scan into the occupancy only after this much travel
+  min_rotation_deg: 10.0    # ... or this much rotation since the last integrated scan
 
 association:
   posterior_tolerance: 0.1  # [s] a posterior uses the scan nearest in time within this
@@ -129,3 +129,5 @@ rerender:
   rotation_threshold_deg: 0.5   # ... or turned more than this
   tile_size: 32                 # [cells] dirty regions are tracked per tile
   full_fraction: 0.5            # re-render everything when more of the map than this is dirty
+  threads: 0                    # row bands rendered in parallel (0 = numba's thread count);
+                                # the result does not depend on it

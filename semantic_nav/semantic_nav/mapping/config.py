@@ -164,8 +164,8 @@ class SemanticConfig:
     clamp_max: float = 3.5
     probability_floor: float = 1e-6
     label_threshold: float = 0.5
-    min_travel: float = 0.1
-    min_rotation: float = math.radians(5.0)
+    min_travel: float = 0.2
+    min_rotation: float = math.radians(10.0)
 
     @staticmethod
     def from_node(node: ConfigNode) -> SemanticConfig:
@@ -182,21 +182,22 @@ class SemanticConfig:
             node.get_float('probability_floor', 1e-6, min=0.0, max=0.1, min_inclusive=False),
             node.get_float('label_threshold', 0.5, min=0.0, max=1.0, min_inclusive=False,
                            max_inclusive=False),
-            node.get_float('min_travel', 0.1, min=0.0),
-            math.radians(node.get_float('min_rotation_deg', 5.0, min=0.0)))
+            node.get_float('min_travel', 0.2, min=0.0),
+            math.radians(node.get_float('min_rotation_deg', 10.0, min=0.0)))
         return cfg
 
 
 @dataclass(frozen=True)
 class IntegrationConfig:
-    min_travel: float = 0.1
-    min_rotation: float = math.radians(5.0)
+    min_travel: float = 0.2
+    min_rotation: float = math.radians(10.0)
 
     @staticmethod
     def from_node(node: ConfigNode) -> IntegrationConfig:
         node.reject_unknown(('min_travel', 'min_rotation_deg'))
-        return IntegrationConfig(node.get_float('min_travel', 0.1, min=0.0),
-                                 math.radians(node.get_float('min_rotation_deg', 5.0, min=0.0)))
+        return IntegrationConfig(node.get_float('min_travel', 0.2, min=0.0),
+                                 math.radians(node.get_float('min_rotation_deg', 10.0,
+                                                             min=0.0)))
 
 
 @dataclass(frozen=True)
@@ -378,18 +379,20 @@ class RerenderConfig:
     rotation_threshold: float = math.radians(0.5)
     tile_size: int = 32
     full_fraction: float = 0.5
+    threads: int = 0
 
     @staticmethod
     def from_node(node: ConfigNode) -> RerenderConfig:
         node.reject_unknown(('translation_threshold', 'rotation_threshold_deg', 'tile_size',
-                             'full_fraction'))
+                             'full_fraction', 'threads'))
         tile = node.get_int('tile_size', 32, min=4, max=1024)
         if tile & (tile - 1):
             raise node.error(f'must be a power of two, got {tile}', 'tile_size')
         return RerenderConfig(node.get_float('translation_threshold', 0.02, min=0.0),
                               math.radians(node.get_float('rotation_threshold_deg', 0.5,
                                                           min=0.0)),
-                              tile, node.get_float('full_fraction', 0.5, min=0.0, max=1.0))
+                              tile, node.get_float('full_fraction', 0.5, min=0.0, max=1.0),
+                              node.get_int('threads', 0, min=0, max=256))
 
 
 _SECTIONS = {

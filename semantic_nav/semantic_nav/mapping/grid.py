@@ -75,7 +75,9 @@ class LayeredGrid:
         k = len(self.labels)
         self.occupancy = np.zeros((height, width), np.float32)
         self.known = np.zeros((height, width), bool)
-        self.layers = np.zeros((k, height, width), np.float32)
+        # cell-major (H, W, K): a semantic update touches all K values of a cell, which then
+        # share a cache line (the snapshot hands out the (K, H, W) layout of SemanticMap)
+        self.layers = np.zeros((height, width, k), np.float32)
         self.mark = np.zeros((height, width), np.int32)
 
     @property
@@ -140,7 +142,7 @@ class LayeredGrid:
         cols = slice(add_left, add_left + w)
         self.occupancy[rows, cols] = old[0]
         self.known[rows, cols] = old[1]
-        self.layers[:, rows, cols] = old[2]
+        self.layers[rows, cols] = old[2]
         self.origin_x = gx0 - add_left * res
         self.origin_y = gy0 - add_bottom * res
         self._token = 1
@@ -149,9 +151,11 @@ class LayeredGrid:
 
     # -- updates -----------------------------------------------------------------------------
     def apply(self, store: ObservationStore, events: np.ndarray, keyframe_poses: np.ndarray,
-              tile_mask: np.ndarray | None = None, tile_shift: int = 5) -> None:
+              tile_mask: np.ndarray | None = None, tile_shift: int = 5,
+              threads: int = 1) -> None:
         """Apply stored events (indices into the store, in the given order) with the keyframe
-        poses (N, 3); with ``tile_mask`` only cells of set tiles are written."""
+        poses (N, 3); with ``tile_mask`` only cells of set tiles are written. ``threads`` > 1
+        splits the grid into row bands rendered in parallel (same result)."""
         events = np.asarray(events, dtype=np.int64)
         if events.size == 0:
             return
@@ -171,7 +175,7 @@ class LayeredGrid:
             self.known, self.layers, self.mark, self._token, self.origin_x, self.origin_y,
             self.resolution, occ.log_hit, occ.log_miss, occ.log_min, occ.log_max,
             sem.clamp_min, sem.clamp_max, sem.max_range, fov_centre, 0.5 * sem.hfov,
-            tile_mask, tile_shift, restrict)
+            tile_mask, tile_shift, restrict, bands=threads)
         self.version += 1
 
     def clear_tiles(self, tile_mask: np.ndarray, tile_shift: int) -> None:
@@ -180,7 +184,7 @@ class LayeredGrid:
                           axis=1)[:self.shape[0], :self.shape[1]]
         self.occupancy[cells] = 0
         self.known[cells] = False
-        self.layers[:, cells] = 0
+        self.layers[cells] = 0
         self.version += 1
 
     # -- output ------------------------------------------------------------------------------
@@ -212,7 +216,8 @@ class LayeredGrid:
                                     cols.stop - cols.start, rows.stop - rows.start,
                                     self.frame_id)
         return SemanticMap(geometry, self.labels, self.occupancy[rows, cols],
-                           self.known[rows, cols], self.layers[:, rows, cols],
+                           self.known[rows, cols],
+                           np.moveaxis(self.layers[rows, cols], 2, 0),
                            label_threshold=self.config.semantic.label_threshold,
                            thresholds=OccupancyThresholds(occ.occupied_threshold,
                                                           occ.free_threshold),

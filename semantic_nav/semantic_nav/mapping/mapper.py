@@ -399,7 +399,7 @@ class SemanticMapper:
 
     def _apply_live(self, event: int) -> None:
         boxes = event_footprints(self.store.ev_scan.view[event:event + 1], self.store.scan_kf.view,
-                                 self.store.scan_rel.view, self.store.scan_reach.view,
+                                 self.store.scan_rel.view, self.store.scan_box.view,
                                  self._rendered)
         self.grid.ensure_contains(*boxes[0])
         self.grid.apply(self.store, np.array([event]), self._rendered)
@@ -605,18 +605,21 @@ class SemanticMapper:
         if len(estimate) > n_old:
             self._rendered = np.vstack([self._rendered, estimate[n_old:]])
         if n_old:
-            self._rerender(estimate[:n_old])
+            self.rerender(estimate[:n_old])
 
     # -- re-rendering ------------------------------------------------------------------------
-    def _rerender(self, estimate: np.ndarray) -> None:
-        """Re-render where keyframes moved by more than the thresholds (see module doc)."""
+    def rerender(self, estimate: np.ndarray) -> float:
+        """Re-render the grid for new poses (N, 3) of the first N keyframes: only keyframes
+        that moved more than the re-render thresholds since they were last rendered, and only
+        the tiles their old and new footprints touch (everything when most of the map is
+        dirty). Called after every optimisation; returns the seconds it took."""
         rr = self.config.rerender
         old = self._rendered[:len(estimate)]
         shift = np.hypot(estimate[:, 0] - old[:, 0], estimate[:, 1] - old[:, 1])
         turn = np.abs(wrap_angle(estimate[:, 2] - old[:, 2]))
         moved = (shift > rr.translation_threshold) | (turn > rr.rotation_threshold)
         if not np.any(moved):
-            return
+            return 0.0
         start = time.perf_counter()
         new_rendered = self._rendered.copy()
         new_rendered[:len(estimate)][moved] = estimate[moved]
@@ -625,12 +628,12 @@ class SemanticMapper:
         moved_events = ev_all[moved[ev_kf]] if len(ev_kf) else ev_all[:0]
         if moved_events.size == 0:
             self._rendered = new_rendered
-            return
+            return 0.0
         st = self.store
         new_boxes = event_footprints(st.ev_scan.view[moved_events], st.scan_kf.view,
-                                     st.scan_rel.view, st.scan_reach.view, new_rendered)
+                                     st.scan_rel.view, st.scan_box.view, new_rendered)
         old_boxes = event_footprints(st.ev_scan.view[moved_events], st.scan_kf.view,
-                                     st.scan_rel.view, st.scan_reach.view, self._rendered)
+                                     st.scan_rel.view, st.scan_box.view, self._rendered)
         self.grid.ensure_contains(new_boxes[:, 0].min(), new_boxes[:, 1].min(),
                                   new_boxes[:, 2].max(), new_boxes[:, 3].max())
         self._rendered = new_rendered
@@ -643,20 +646,23 @@ class SemanticMapper:
         for boxes in (new_boxes, old_boxes):
             mark_tile_ranges(box_tiles(boxes, g.origin_x, g.origin_y, g.resolution, shift_bits,
                                        tiles_shape), dirty)
+        threads = self._render_threads()
         if dirty.mean() > rr.full_fraction:
             g.clear()
-            g.apply(st, ev_all, self._rendered)
+            g.apply(st, ev_all, self._rendered, threads=threads)
             self.stats.full_rerenders += 1
         else:
             all_boxes = event_footprints(st.ev_scan.view, st.scan_kf.view, st.scan_rel.view,
-                                         st.scan_reach.view, self._rendered)
+                                         st.scan_box.view, self._rendered)
             touching = ranges_touch(box_tiles(all_boxes, g.origin_x, g.origin_y, g.resolution,
                                               shift_bits, tiles_shape), dirty)
             g.clear_tiles(dirty, shift_bits)
             g.apply(st, ev_all[touching], self._rendered, tile_mask=dirty,
-                    tile_shift=shift_bits)
+                    tile_shift=shift_bits, threads=threads)
+        seconds = time.perf_counter() - start
         self.stats.rerenders += 1
-        self.stats.rerender_seconds += time.perf_counter() - start
+        self.stats.rerender_seconds += seconds
+        return seconds
 
     def rerender_all(self, use_estimate: bool = True) -> float:
         """Rebuild the whole grid from the stored events on the current estimate (or, with
@@ -669,12 +675,20 @@ class SemanticMapper:
         ev_all = np.arange(st.num_events, dtype=np.int64)
         if ev_all.size:
             boxes = event_footprints(st.ev_scan.view, st.scan_kf.view, st.scan_rel.view,
-                                     st.scan_reach.view, self._rendered)
+                                     st.scan_box.view, self._rendered)
             self.grid.ensure_contains(boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(),
                                       boxes[:, 3].max())
         self.grid.clear()
-        self.grid.apply(st, ev_all, self._rendered)
+        self.grid.apply(st, ev_all, self._rendered, threads=self._render_threads())
         return time.perf_counter() - start
+
+    def _render_threads(self) -> int:
+        threads = self.config.rerender.threads
+        if threads <= 0:
+            import numba
+
+            threads = numba.get_num_threads()
+        return threads
 
     # -- posteriors --------------------------------------------------------------------------
     def add_posterior(self, posterior: PlacePosterior) -> None:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 #: Marks are int32 tokens; the caller resets the mark array before they overflow.
 MARK_LIMIT = 2**31 - 16
@@ -60,10 +60,20 @@ def _clip_segment(sx, sy, ex, ey, w, h):
     return t0, t1
 
 
-@njit(cache=True)
-def _walk(sx, sy, ex, ey, include_end, rows, cols):
-    """Cells on the segment s->e (cell units, inside the grid); returns how many were written
-    to ``rows``/``cols`` (their capacity bounds the walk)."""
+@njit(cache=True, inline='always')
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True, error_model='numpy', boundscheck=False)
+def _free_cells(sx, sy, ex, ey, include_end, w, row_lo, row_hi, mark, token_hit, token_free,
+                tile_mask, tile_shift, restrict, occ, known, l_miss, o_min, collect_rows,
+                collect_cols, n_collected):
+    """Walk the segment s->e (cell units, clipped to the grid) with Amanatides & Woo's
+    traversal, writing only rows [row_lo, row_hi). Every cell not yet marked in this event is
+    marked free and either gets the occupancy miss (``collect_rows`` empty) or is collected
+    for the semantic update. Every band walks the same cells from the same start, so the
+    result does not depend on the banding. Returns the new number of collected cells."""
     c = int(math.floor(sx))
     r = int(math.floor(sy))
     ce = int(math.floor(ex))
@@ -84,54 +94,50 @@ def _walk(sx, sy, ex, ey, include_end, rows, cols):
     else:
         t_delta_r = math.inf
         t_max_r = math.inf
-    n = abs(ce - c) + abs(re_ - r)
-    cap = rows.shape[0]
-    count = 0
-    for _ in range(n):
-        if count >= cap:
-            return count
-        rows[count] = r
-        cols[count] = c
-        count += 1
+    n = abs(ce - c) + abs(re_ - r) + (1 if include_end else 0)
+    collect = collect_rows.shape[0] > 0
+    for step in range(n):
+        if (step_r > 0 and r >= row_hi) or (step_r < 0 and r < row_lo):
+            break  # rows change monotonically: the ray has left the band for good
+        if row_lo <= r < row_hi and 0 <= c < w:
+            m = mark[r, c]
+            if m != token_hit and m != token_free:
+                mark[r, c] = token_free
+                if not restrict or tile_mask[r >> tile_shift, c >> tile_shift]:
+                    if collect:
+                        if n_collected < collect_rows.shape[0]:
+                            collect_rows[n_collected] = r
+                            collect_cols[n_collected] = c
+                            n_collected += 1
+                    else:
+                        v = occ[r, c] + l_miss
+                        occ[r, c] = o_min if v < o_min else v
+                        known[r, c] = True
+        if step == n - 1:
+            break
         if t_max_c < t_max_r:
             c += step_c
             t_max_c += t_delta_c
         else:
             r += step_r
             t_max_r += t_delta_r
-    if include_end and count < cap:
-        rows[count] = r
-        cols[count] = c
-        count += 1
-    return count
+    return n_collected
 
 
-@njit(cache=True)
-def _wrap(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@njit(cache=True)
-def apply_events(ev_scan, ev_sem, sc_kf, sc_rel, sc_a0, sc_inc, sc_start, sc_n, beams,
-                 sem_vec, kf_pose, occ, known, layers, mark, token, origin_x, origin_y,
-                 resolution, l_hit, l_miss, o_min, o_max, s_min, s_max, sem_range,
-                 fov_centre, half_fov, tile_mask, tile_shift, restrict):
-    """Apply events ``ev_scan[i]`` (scan index) / ``ev_sem[i]`` (row of ``sem_vec``, or -1 for
-    an occupancy event) in order. Returns the next free mark token.
-
-    Shapes: sc_rel (S, 3) sensor pose in its keyframe's frame, sc_a0/sc_inc (S,) beam angles
-    in the sensor frame, sc_start/sc_n (S,) slices of ``beams`` (signed lengths, see
-    :func:`semantic_nav.mapping.scan.beam_lengths`), sem_vec (M, K), kf_pose (N, 3) keyframe
-    poses in the map frame, occ (H, W), known (H, W), layers (K, H, W), mark (H, W) int32.
-    With ``restrict`` only cells whose tile (``row >> tile_shift``, ``col >> tile_shift``) is
-    set in ``tile_mask`` are written.
-    """
+@njit(cache=True, error_model='numpy', boundscheck=False)
+def _apply_band(ev_scan, ev_sem, sc_kf, sc_rel, sc_a0, sc_inc, sc_start, sc_n, beams,
+                sem_vec, kf_pose, occ, known, layers, mark, token, origin_x, origin_y,
+                resolution, l_hit, l_miss, o_min, o_max, s_min, s_max, sem_range,
+                fov_centre, half_fov, tile_mask, tile_shift, restrict, row_lo, row_hi):
+    """All events, in order, restricted to grid rows [row_lo, row_hi) (see apply_events)."""
     h, w = occ.shape
-    n_layers = layers.shape[0]
+    n_layers = layers.shape[2]
     inv_res = 1.0 / resolution
-    cap = int(2 * (occ.shape[0] + occ.shape[1]) + 8)
-    rows = np.empty(cap, np.int64)
-    cols = np.empty(cap, np.int64)
+    # free cells of one semantic event: the in-view wedge up to the semantic range
+    sem_cap = int(4.0 * (sem_range * inv_res + 2.0) ** 2) + 16
+    sem_rows = np.empty(sem_cap, np.int64)
+    sem_cols = np.empty(sem_cap, np.int64)
+    no_rows = np.empty(0, np.int64)
     for e in range(ev_scan.shape[0]):
         s = ev_scan[e]
         sem = ev_sem[e]
@@ -144,15 +150,14 @@ def apply_events(ev_scan, ev_sem, sc_kf, sc_rel, sc_a0, sc_inc, sc_start, sc_n, 
         pt = kt + rt
         sx = (px - origin_x) * inv_res
         sy = (py - origin_y) * inv_res
-        token_hit = token
-        token_free = token + 1
-        token += 2
+        token_hit = token + 2 * e
+        token_free = token_hit + 1
         start = sc_start[s]
         nb = sc_n[s]
         a0 = sc_a0[s]
         inc = sc_inc[s]
-        # pass 1: mark the end cells of the beams that count (all returns; FOV returns within
-        # the semantic range for a semantic event)
+        # pass 1: mark the end cells of the beams that count (all returns; in-view returns
+        # within the semantic range for a semantic event)
         for b in range(nb):
             length = beams[start + b]
             if length <= 0.0:
@@ -163,13 +168,12 @@ def apply_events(ev_scan, ev_sem, sc_kf, sc_rel, sc_a0, sc_inc, sc_start, sc_n, 
                 if abs(_wrap(a0 + inc * b - fov_centre)) > half_fov:
                     continue
             ang = pt + a0 + inc * b
-            ex = sx + length * math.cos(ang) * inv_res
-            ey = sy + length * math.sin(ang) * inv_res
-            c = int(math.floor(ex))
-            r = int(math.floor(ey))
-            if 0 <= r < h and 0 <= c < w:
+            c = int(math.floor(sx + length * math.cos(ang) * inv_res))
+            r = int(math.floor(sy + length * math.sin(ang) * inv_res))
+            if row_lo <= r < row_hi and 0 <= c < w:
                 mark[r, c] = token_hit
         # pass 2: free cells
+        n_sem = 0
         for b in range(nb):
             length = beams[start + b]
             if length == 0.0:
@@ -188,39 +192,26 @@ def apply_events(ev_scan, ev_sem, sc_kf, sc_rel, sc_a0, sc_inc, sc_start, sc_n, 
             t0, t1 = _clip_segment(sx, sy, ex, ey, w, h)
             if t0 > t1:
                 continue
-            include_end = not is_hit
-            if t1 < 1.0:
-                include_end = True  # the end lies outside the grid: every cell inside is free
+            # the end lies outside the grid: every cell inside is free
+            include_end = (not is_hit) or t1 < 1.0
             dxs = ex - sx
             dys = ey - sy
-            n = _walk(sx + t0 * dxs, sy + t0 * dys, sx + t1 * dxs, sy + t1 * dys,
-                      include_end, rows, cols)
-            for i in range(n):
-                r = rows[i]
-                c = cols[i]
-                if r < 0 or r >= h or c < 0 or c >= w:
-                    continue
-                m = mark[r, c]
-                if m == token_hit or m == token_free:
-                    continue
-                mark[r, c] = token_free
-                if restrict and not tile_mask[r >> tile_shift, c >> tile_shift]:
-                    continue
-                if sem < 0:
-                    v = occ[r, c] + l_miss
-                    occ[r, c] = o_min if v < o_min else v
-                    known[r, c] = True
-                else:
-                    for kk in range(n_layers):
-                        d = sem_vec[sem, kk]
-                        if d != 0.0:
-                            v = layers[kk, r, c] + d
-                            if v < s_min:
-                                v = s_min
-                            elif v > s_max:
-                                v = s_max
-                            layers[kk, r, c] = v
+            n_sem = _free_cells(sx + t0 * dxs, sy + t0 * dys, sx + t1 * dxs, sy + t1 * dys,
+                                include_end, w, row_lo, row_hi, mark, token_hit, token_free,
+                                tile_mask, tile_shift, restrict, occ, known, l_miss, o_min,
+                                sem_rows if sem >= 0 else no_rows,
+                                sem_cols if sem >= 0 else no_rows, n_sem)
         if sem >= 0:
+            vec = sem_vec[sem]
+            for i in range(n_sem):
+                cell_layers = layers[sem_rows[i], sem_cols[i]]
+                for kk in range(n_layers):
+                    v = cell_layers[kk] + vec[kk]
+                    if v < s_min:
+                        v = s_min
+                    elif v > s_max:
+                        v = s_max
+                    cell_layers[kk] = v
             continue
         # pass 3: hits (occupancy events only), once per cell
         for b in range(nb):
@@ -228,24 +219,66 @@ def apply_events(ev_scan, ev_sem, sc_kf, sc_rel, sc_a0, sc_inc, sc_start, sc_n, 
             if length <= 0.0:
                 continue
             ang = pt + a0 + inc * b
-            ex = sx + length * math.cos(ang) * inv_res
-            ey = sy + length * math.sin(ang) * inv_res
-            c = int(math.floor(ex))
-            r = int(math.floor(ey))
-            if 0 <= r < h and 0 <= c < w and mark[r, c] == token_hit:
+            c = int(math.floor(sx + length * math.cos(ang) * inv_res))
+            r = int(math.floor(sy + length * math.sin(ang) * inv_res))
+            if row_lo <= r < row_hi and 0 <= c < w and mark[r, c] == token_hit:
                 mark[r, c] = token_free
                 if restrict and not tile_mask[r >> tile_shift, c >> tile_shift]:
                     continue
                 v = occ[r, c] + l_hit
                 occ[r, c] = o_max if v > o_max else v
                 known[r, c] = True
-    return token
+
+
+@njit(cache=True, parallel=True, error_model='numpy')
+def _apply_bands(ev_scan, ev_sem, sc_kf, sc_rel, sc_a0, sc_inc, sc_start, sc_n, beams,
+                 sem_vec, kf_pose, occ, known, layers, mark, token, origin_x, origin_y,
+                 resolution, l_hit, l_miss, o_min, o_max, s_min, s_max, sem_range,
+                 fov_centre, half_fov, tile_mask, tile_shift, restrict, bands):
+    h = occ.shape[0]
+    for band in prange(bands):
+        lo = band * h // bands
+        hi = (band + 1) * h // bands
+        _apply_band(ev_scan, ev_sem, sc_kf, sc_rel, sc_a0, sc_inc, sc_start, sc_n, beams,
+                    sem_vec, kf_pose, occ, known, layers, mark, token, origin_x, origin_y,
+                    resolution, l_hit, l_miss, o_min, o_max, s_min, s_max, sem_range,
+                    fov_centre, half_fov, tile_mask, tile_shift, restrict, lo, hi)
+
+
+def apply_events(ev_scan, ev_sem, sc_kf, sc_rel, sc_a0, sc_inc, sc_start, sc_n, beams,
+                 sem_vec, kf_pose, occ, known, layers, mark, token, origin_x, origin_y,
+                 resolution, l_hit, l_miss, o_min, o_max, s_min, s_max, sem_range,
+                 fov_centre, half_fov, tile_mask, tile_shift, restrict, bands=1):
+    """Apply events ``ev_scan[i]`` (scan index) / ``ev_sem[i]`` (row of ``sem_vec``, or -1 for
+    an occupancy event) in order. Returns the next free mark token.
+
+    Shapes: sc_rel (S, 3) sensor pose in its keyframe's frame, sc_a0/sc_inc (S,) beam angles
+    in the sensor frame, sc_start/sc_n (S,) slices of ``beams`` (signed lengths, see
+    :func:`semantic_nav.mapping.scan.beam_lengths`), sem_vec (M, K), kf_pose (N, 3) keyframe
+    poses in the map frame, occ (H, W), known (H, W), layers (H, W, K), mark (H, W) int32.
+    With ``restrict`` only cells whose tile (``row >> tile_shift``, ``col >> tile_shift``) is
+    set in ``tile_mask`` are written.
+
+    ``bands > 1`` splits the rows into that many bands processed by parallel threads; each
+    thread replays every event in order but only writes its own rows (rays are clipped to
+    the band), so the result is identical to ``bands = 1`` — deterministic — and a
+    re-render scales with the cores.
+    """
+    args = (ev_scan, ev_sem, sc_kf, sc_rel, sc_a0, sc_inc, sc_start, sc_n, beams, sem_vec,
+            kf_pose, occ, known, layers, mark, token, origin_x, origin_y, resolution, l_hit,
+            l_miss, o_min, o_max, s_min, s_max, sem_range, fov_centre, half_fov, tile_mask,
+            tile_shift, restrict)
+    if bands <= 1 or occ.shape[0] < 2 * bands:
+        _apply_band(*args, 0, occ.shape[0])
+    else:
+        _apply_bands(*args, bands)
+    return token + 2 * ev_scan.shape[0]
 
 
 @njit(cache=True)
-def event_footprints(ev_scan, sc_kf, sc_rel, sc_reach, kf_pose):
-    """(E, 4) float64 [x_min, y_min, x_max, y_max] of each event's reachable area [m]: the
-    sensor position in the map frame +- the scan's longest beam (``sc_reach``)."""
+def event_footprints(ev_scan, sc_kf, sc_rel, sc_box, kf_pose):
+    """(E, 4) float64 [x_min, y_min, x_max, y_max] of the area each event can touch [m]: the
+    scan's sensor-frame box (:class:`ObservationStore`) carried to the map frame."""
     out = np.empty((ev_scan.shape[0], 4))
     for e in range(ev_scan.shape[0]):
         s = ev_scan[e]
@@ -253,11 +286,21 @@ def event_footprints(ev_scan, sc_kf, sc_rel, sc_reach, kf_pose):
         ck, sk = math.cos(kf_pose[k, 2]), math.sin(kf_pose[k, 2])
         px = kf_pose[k, 0] + ck * sc_rel[s, 0] - sk * sc_rel[s, 1]
         py = kf_pose[k, 1] + sk * sc_rel[s, 0] + ck * sc_rel[s, 1]
-        reach = sc_reach[s]
-        out[e, 0] = px - reach
-        out[e, 1] = py - reach
-        out[e, 2] = px + reach
-        out[e, 3] = py + reach
+        t = kf_pose[k, 2] + sc_rel[s, 2]
+        c, sn = math.cos(t), math.sin(t)
+        x_lo, x_hi, y_lo, y_hi = math.inf, -math.inf, math.inf, -math.inf
+        for bx in (sc_box[s, 0], sc_box[s, 2]):
+            for by in (sc_box[s, 1], sc_box[s, 3]):
+                x = px + c * bx - sn * by
+                y = py + sn * bx + c * by
+                x_lo = min(x_lo, x)
+                x_hi = max(x_hi, x)
+                y_lo = min(y_lo, y)
+                y_hi = max(y_hi, y)
+        out[e, 0] = x_lo
+        out[e, 1] = y_lo
+        out[e, 2] = x_hi
+        out[e, 3] = y_hi
     return out
 
 

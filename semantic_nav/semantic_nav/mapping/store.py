@@ -63,6 +63,18 @@ class _Column:
         self.size = 0
 
 
+def _beam_box(angle0: float, increment: float, lengths: np.ndarray) -> np.ndarray:
+    """[x_min, y_min, x_max, y_max] in the sensor frame of every cell a scan's rays can touch
+    (the sensor and all beam ends, padded by one 0.1 m cell diagonal)."""
+    lengths = np.abs(np.asarray(lengths, dtype=np.float64))
+    keep = lengths > 0
+    angles = angle0 + increment * np.flatnonzero(keep)
+    x = np.concatenate(([0.0], lengths[keep] * np.cos(angles)))
+    y = np.concatenate(([0.0], lengths[keep] * np.sin(angles)))
+    pad = 0.15
+    return np.array([x.min() - pad, y.min() - pad, x.max() + pad, y.max() + pad])
+
+
 class ObservationStore:
     """Scans and events of one mapping session (see the module docstring)."""
 
@@ -74,7 +86,7 @@ class ObservationStore:
         self.scan_inc = _Column(np.float64)
         self.scan_start = _Column(np.int64)
         self.scan_n = _Column(np.int64)
-        self.scan_reach = _Column(np.float64)
+        self.scan_box = _Column(np.float64, 4)
         self.beams = _Column(np.float32, capacity=4096)
         self.sem_vec = _Column(np.float32, max(num_classes, 1))
         self.ev_scan = _Column(np.int64)
@@ -98,7 +110,7 @@ class ObservationStore:
         self.scan_rel.append(np.asarray(rel_pose, dtype=np.float64))
         self.scan_a0.append(angle0)
         self.scan_inc.append(increment)
-        self.scan_reach.append(float(np.max(np.abs(lengths))) if len(lengths) else 0.0)
+        self.scan_box.append(_beam_box(angle0, increment, lengths))
         return self.scan_kf.append(keyframe)
 
     def add_occupancy_event(self, scan: int) -> int:
