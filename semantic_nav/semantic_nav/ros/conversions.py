@@ -8,6 +8,7 @@ Semantic map topics (published latched: reliable + transient local, depth 1, lik
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
@@ -96,7 +97,9 @@ def grid_to_msg(values: np.ndarray, geometry: GridGeometry, stamp_ns: int) -> Oc
     msg.info.origin.position.x = float(geometry.origin_x)
     msg.info.origin.position.y = float(geometry.origin_y)
     msg.info.origin.orientation.w = 1.0
-    msg.data = np.ascontiguousarray(values, dtype=np.int8).ravel().tolist()
+    # an array.array('b') is taken by the generated setter as is; a Python list of ints is
+    # checked element by element (25x slower on a 2-million-cell map)
+    msg.data = array.array('b', np.ascontiguousarray(values, dtype=np.int8).tobytes())
     return msg
 
 
