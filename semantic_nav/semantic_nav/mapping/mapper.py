@@ -62,7 +62,7 @@ from semantic_nav.mapping.scan_matching import (
     thin_points,
     transform,
 )
-from semantic_nav.mapping.store import ObservationStore
+from semantic_nav.mapping.store import Column, ObservationStore
 from semantic_nav.semantic_map import MapLabels, SemanticMap
 from semantic_perception.common.labels import LabelSet
 from semantic_perception.common.posterior import PlacePosterior, PosteriorError
@@ -208,10 +208,11 @@ class SemanticMapper:
         self._travel = 0.0
         self._last_travel_pose: Pose2D | None = None
         self._stamp_ns = 0
-        # every processed scan: stamp, keyframe, relative base pose (for trajectories)
-        self._scan_stamps: list[int] = []
-        self._scan_kf: list[int] = []
-        self._scan_rel: list[tuple[float, float, float]] = []
+        # every processed scan: stamp, keyframe, relative base pose (for trajectories); numpy
+        # columns, 40 bytes a scan (5.8 MB for an hour of a 40 Hz laser)
+        self._scan_stamps = Column(np.int64)
+        self._scan_kf = Column(np.int64)
+        self._scan_rel = Column(np.float64, 3)
 
     def clear(self) -> None:
         """Forget the map, the keyframes and the pose graph; keep the map frame where it was
@@ -839,11 +840,11 @@ class SemanticMapper:
     def scan_trajectory(self) -> tuple[np.ndarray, np.ndarray]:
         """(stamps (M,), poses (M, 3)): the map pose of the base at every processed scan, on
         the current estimate (keyframe pose ⊕ odometry since the keyframe)."""
-        if not self._scan_stamps:
+        if self._scan_stamps.size == 0:
             return np.zeros(0, np.int64), np.zeros((0, 3))
         est = self.graph.estimate()
-        poses = compose(est[np.array(self._scan_kf)], np.array(self._scan_rel))
-        return np.array(self._scan_stamps, np.int64), poses
+        poses = compose(est[self._scan_kf.view], self._scan_rel.view)
+        return self._scan_stamps.view.copy(), poses
 
     def map_from_odom(self) -> Pose2D | None:
         """The transform map ← odom implied by the latest keyframe (None before the first)."""

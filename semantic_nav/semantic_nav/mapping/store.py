@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 
-class _Column:
+class Column:
     """A growable 1-D or 2-D numpy column (amortised doubling)."""
 
     def __init__(self, dtype, width: int | None = None, capacity: int = 256):
@@ -80,17 +80,17 @@ class ObservationStore:
 
     def __init__(self, num_classes: int):
         self.num_classes = num_classes
-        self.scan_kf = _Column(np.int64)
-        self.scan_rel = _Column(np.float64, 3)
-        self.scan_a0 = _Column(np.float64)
-        self.scan_inc = _Column(np.float64)
-        self.scan_start = _Column(np.int64)
-        self.scan_n = _Column(np.int64)
-        self.scan_box = _Column(np.float64, 4)
-        self.beams = _Column(np.float32, capacity=4096)
-        self.sem_vec = _Column(np.float32, max(num_classes, 1))
-        self.ev_scan = _Column(np.int64)
-        self.ev_sem = _Column(np.int64)
+        self.scan_kf = Column(np.int64)
+        self.scan_rel = Column(np.float64, 3)
+        self.scan_a0 = Column(np.float64)
+        self.scan_inc = Column(np.float64)
+        self.scan_start = Column(np.int64)
+        self.scan_n = Column(np.int64)
+        self.scan_box = Column(np.float64, 4)
+        self.beams = Column(np.float32, capacity=4096)
+        self.sem_vec = Column(np.float32, max(num_classes, 1))
+        self.ev_scan = Column(np.int64)
+        self.ev_sem = Column(np.int64)
 
     @property
     def num_scans(self) -> int:
@@ -128,9 +128,9 @@ class ObservationStore:
 
     @property
     def nbytes(self) -> int:
-        return sum(c.nbytes for c in vars(self).values() if isinstance(c, _Column))
+        return sum(c.nbytes for c in vars(self).values() if isinstance(c, Column))
 
     def clear(self) -> None:
         for column in vars(self).values():
-            if isinstance(column, _Column):
+            if isinstance(column, Column):
                 column.clear()

@@ -69,7 +69,7 @@ PARAMS = (
           min=0.05, max=600.0, read_only=True),
     Param('save_path', 'semantic_map', 'DIR/NAME that ~/save_map writes (NAME.yaml, .pgm, '
           '.semantic.yaml/.npz, .labels.png, .graph.g2o, .trajectory.tum)'),
-    Param('label_markers_max', 200000, 'most cubes in semantic_map/labels (every n-th cell '
+    Param('label_markers_max', 50000, 'most cubes in semantic_map/labels (every n-th cell '
           'beyond)', min=1, max=10_000_000),
 )
 
