@@ -27,8 +27,6 @@ lines are then unusable and dropped).
 
 from __future__ import annotations
 
-import gzip
-import io
 import math
 import os
 from collections import Counter
@@ -39,6 +37,7 @@ import numpy as np
 
 from semantic_nav.geometry import Pose2D
 from semantic_nav.mapping.scan import LaserScan2D, ScanError
+from semantic_nav.mapping.textfile import records
 
 NS_PER_S = 1_000_000_000
 
@@ -86,12 +85,6 @@ class CarmenLog:
                          for s in self.scans]).reshape(-1, 3)
 
 
-def _open(path: Path) -> io.TextIOBase:
-    if path.suffix == '.gz':
-        return io.TextIOWrapper(gzip.open(path, 'rb'), encoding='latin-1')
-    return open(path, encoding='latin-1')
-
-
 def _floats(tokens: list[str], what: str, source: Path, line: int) -> list[float]:
     try:
         values = [float(t) for t in tokens]
@@ -135,34 +128,23 @@ def read_carmen_log(path: str | os.PathLike, range_max: float | None = None,
     raw_scans: list[tuple] = []
     odometry: list[tuple] = []
     skipped: Counter = Counter()
-    try:
-        handle = _open(path)
-    except OSError as exc:
-        raise CarmenError(path, None, f'cannot open: {exc.strerror or exc}') from exc
-    try:
-        with handle:
-            for number, text in enumerate(handle, start=1):
-                tokens = text.split()
-                if not tokens or tokens[0].startswith('#'):
-                    continue
-                tag = tokens[0]
-                if tag == 'PARAM' and len(tokens) >= 3:
-                    params[tokens[1]] = tokens[2]
-                elif tag == 'FLASER':
-                    raw_scans.append(_parse_flaser(tokens, params, path, number))
-                elif tag == 'ROBOTLASER1':
-                    raw_scans.append(_parse_robotlaser(tokens, path, number))
-                elif tag == 'ODOM':
-                    if len(tokens) < 8:
-                        raise CarmenError(path, number, f'ODOM needs 7 fields, got '
-                                          f'{len(tokens) - 1}')
-                    x, y, th = _floats(tokens[1:4], 'ODOM pose', path, number)
-                    odometry.append((_stamp(tokens[7], path, number), Pose2D(x, y, th),
-                                     number))
-                else:
-                    skipped[tag] += 1
-    except (OSError, EOFError) as exc:
-        raise CarmenError(path, None, f'cannot read: {exc}') from exc
+    for number, tokens in records(path, 'latin-1', CarmenError):
+        tag = tokens[0]
+        if tag == 'PARAM' and len(tokens) >= 3:
+            params[tokens[1]] = tokens[2]
+        elif tag == 'FLASER':
+            raw_scans.append(_parse_flaser(tokens, params, path, number))
+        elif tag == 'ROBOTLASER1':
+            raw_scans.append(_parse_robotlaser(tokens, path, number))
+        elif tag == 'ODOM':
+            if len(tokens) < 8:
+                raise CarmenError(path, number, f'ODOM needs 7 fields, got '
+                                  f'{len(tokens) - 1}')
+            x, y, th = _floats(tokens[1:4], 'ODOM pose', path, number)
+            odometry.append((_stamp(tokens[7], path, number), Pose2D(x, y, th),
+                             number))
+        else:
+            skipped[tag] += 1
     if not raw_scans:
         raise CarmenError(path, None, 'no FLASER or ROBOTLASER1 messages')
     laser_max = range_max if range_max is not None else float(

@@ -18,8 +18,6 @@ optimiser (:mod:`semantic_nav.mapping.pose_graph`) also reports GTSAM's own
 
 from __future__ import annotations
 
-import gzip
-import io
 import os
 from collections import Counter
 from dataclasses import dataclass, field
@@ -28,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from semantic_nav.geometry import wrap_angle
+from semantic_nav.mapping.textfile import records
 from semantic_perception.common.atomic import atomic_write_text
 
 
@@ -84,12 +83,6 @@ class PoseGraphData:
             .reshape(-1, 3)
 
 
-def _open_text(path: Path) -> io.TextIOBase:
-    if path.suffix == '.gz':
-        return io.TextIOWrapper(gzip.open(path, 'rb'), encoding='ascii', errors='strict')
-    return open(path, encoding='ascii', errors='strict')
-
-
 def _numbers(tokens: list[str], count: int, source: Path, line: int, tag: str) -> list[float]:
     if len(tokens) < count:
         raise GraphFileError(source, line, f'{tag} needs {count} numbers, got {len(tokens)}')
@@ -137,51 +130,38 @@ def read_pose_graph(path: str | os.PathLike) -> PoseGraphData:
     priors: list[GraphPrior] = []
     fixed: set[int] = set()
     skipped: Counter = Counter()
-    try:
-        handle = _open_text(path)
-    except OSError as exc:
-        raise GraphFileError(path, None, f'cannot open: {exc.strerror or exc}') from exc
-    try:
-        with handle:
-            for number, raw in enumerate(handle, start=1):
-                tokens = raw.split()
-                if not tokens or tokens[0].startswith('#'):
-                    continue
-                tag, rest = tokens[0], tokens[1:]
-                if tag in ('VERTEX_SE2', 'VERTEX2'):
-                    if not rest:
-                        raise GraphFileError(path, number, f'{tag} without an id')
-                    key = _key(rest[0], path, number)
-                    if key in vertices:
-                        raise GraphFileError(path, number, f'vertex {key} defined twice')
-                    vertices[key] = np.array(_numbers(rest[1:], 3, path, number, tag))
-                elif tag in ('EDGE_SE2', 'EDGE2'):
-                    if len(rest) < 2:
-                        raise GraphFileError(path, number, f'{tag} needs two vertex ids')
-                    i, j = _key(rest[0], path, number), _key(rest[1], path, number)
-                    if i == j:
-                        raise GraphFileError(path, number, f'{tag} from vertex {i} to itself')
-                    v = _numbers(rest[2:], 9, path, number, tag)
-                    info = information_g2o(v[3:]) if tag == 'EDGE_SE2' \
-                        else information_toro(v[3:])
-                    edges.append(GraphEdge(i, j, np.array(v[:3]), info))
-                elif tag == 'EDGE_PRIOR_SE2':
-                    key = _key(rest[0], path, number) if rest else None
-                    if key is None:
-                        raise GraphFileError(path, number, 'EDGE_PRIOR_SE2 without an id')
-                    v = _numbers(rest[1:], 9, path, number, tag)
-                    priors.append(GraphPrior(key, np.array(v[:3]), information_g2o(v[3:])))
-                elif tag == 'FIX':
-                    fixed.update(_key(t, path, number) for t in rest)
-                elif tag in _SKIPPED_TAGS:
-                    skipped[tag] += 1
-                else:
-                    raise GraphFileError(path, number, f'unknown record type {tag!r} (not a '
-                                         '2D g2o/TORO pose graph?)')
-    except UnicodeDecodeError as exc:
-        raise GraphFileError(path, None, 'not a text file') from exc
-    except (OSError, EOFError) as exc:  # gzip CRC errors, truncation
-        raise GraphFileError(path, None, f'cannot read: {exc}') from exc
+    for number, tokens in records(path, 'ascii', GraphFileError):
+        tag, rest = tokens[0], tokens[1:]
+        if tag in ('VERTEX_SE2', 'VERTEX2'):
+            if not rest:
+                raise GraphFileError(path, number, f'{tag} without an id')
+            key = _key(rest[0], path, number)
+            if key in vertices:
+                raise GraphFileError(path, number, f'vertex {key} defined twice')
+            vertices[key] = np.array(_numbers(rest[1:], 3, path, number, tag))
+        elif tag in ('EDGE_SE2', 'EDGE2'):
+            if len(rest) < 2:
+                raise GraphFileError(path, number, f'{tag} needs two vertex ids')
+            i, j = _key(rest[0], path, number), _key(rest[1], path, number)
+            if i == j:
+                raise GraphFileError(path, number, f'{tag} from vertex {i} to itself')
+            v = _numbers(rest[2:], 9, path, number, tag)
+            info = information_g2o(v[3:]) if tag == 'EDGE_SE2' \
+                else information_toro(v[3:])
+            edges.append(GraphEdge(i, j, np.array(v[:3]), info))
+        elif tag == 'EDGE_PRIOR_SE2':
+            key = _key(rest[0], path, number) if rest else None
+            if key is None:
+                raise GraphFileError(path, number, 'EDGE_PRIOR_SE2 without an id')
+            v = _numbers(rest[1:], 9, path, number, tag)
+            priors.append(GraphPrior(key, np.array(v[:3]), information_g2o(v[3:])))
+        elif tag == 'FIX':
+            fixed.update(_key(t, path, number) for t in rest)
+        elif tag in _SKIPPED_TAGS:
+            skipped[tag] += 1
+        else:
+            raise GraphFileError(path, number, f'unknown record type {tag!r} (not a '
+                                 '2D g2o/TORO pose graph?)')
     if not edges:
         raise GraphFileError(path, None, 'no edges: not a pose graph')
     data = PoseGraphData(vertices, edges, priors, fixed, skipped, str(path))

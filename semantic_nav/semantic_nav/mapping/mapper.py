@@ -316,13 +316,7 @@ class SemanticMapper:
     def _drain(self) -> None:
         while self._pending_scans and self._odom_stamps and \
                 self._pending_scans[0].stamp_ns <= self._odom_stamps[-1]:
-            scan = self._pending_scans.popleft()
-            odom = self.odometry_at(scan.stamp_ns)
-            if odom is None:
-                self._reject('scan_no_odometry', f'no odometry around the scan at '
-                             f'{scan.stamp_ns} ns', raise_it=False)
-                continue
-            self._process_scan(scan, odom)
+            self._process_next_scan()
         while self._pending_poses and self._odom_stamps and \
                 self._pending_poses[0][0] <= self._odom_stamps[-1]:
             self._process_pose(*self._pending_poses.popleft())
@@ -332,14 +326,17 @@ class SemanticMapper:
         """End of input: process scans the odometry no longer reaches (within tolerance) and
         decide every pending posterior."""
         while self._pending_scans:
-            scan = self._pending_scans.popleft()
-            odom = self.odometry_at(scan.stamp_ns)
-            if odom is None:
-                self._reject('scan_no_odometry', f'no odometry around the scan at '
-                             f'{scan.stamp_ns} ns', raise_it=False)
-                continue
-            self._process_scan(scan, odom)
+            self._process_next_scan()
         self._resolve_posteriors(final=True)
+
+    def _process_next_scan(self) -> None:
+        scan = self._pending_scans.popleft()
+        odom = self.odometry_at(scan.stamp_ns)
+        if odom is None:
+            self._reject('scan_no_odometry', f'no odometry around the scan at '
+                         f'{scan.stamp_ns} ns', raise_it=False)
+            return
+        self._process_scan(scan, odom)
 
     def _process_scan(self, scan: LaserScan2D, odom: Pose2D) -> None:
         cfg = self.config

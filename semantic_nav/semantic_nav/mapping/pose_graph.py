@@ -172,26 +172,24 @@ class PoseGraph:
     def add_between(self, i: int, j: int, measurement, information: np.ndarray, kind: str,
                     robust: bool = False) -> FactorRecord:
         """Constraint ``x_i⁻¹ ⊕ x_j = measurement`` (pose of j in i's frame)."""
-        z = np.array([measurement.x, measurement.y, measurement.theta]) \
-            if isinstance(measurement, Pose2D) else np.asarray(measurement, np.float64)
-        info = self._checked(information, f'{kind} factor {i}->{j}')
-        record = FactorRecord(kind, i, j, z, info, robust)
-        self.factors.append(record)
-        self._pending_graph.add(self._factor(record))
         if kind == 'loop':
             self.stats.loop_closures += 1
-        return record
+        return self._add(kind, i, j, measurement, information, robust,
+                         f'{kind} factor {i}->{j}')
 
     def add_prior(self, key: int, pose, information: np.ndarray, kind: str = 'prior',
                   robust: bool = True) -> FactorRecord:
-        p = np.array([pose.x, pose.y, pose.theta]) if isinstance(pose, Pose2D) \
-            else np.asarray(pose, np.float64)
-        info = self._checked(information, f'{kind} on keyframe {key}')
-        record = FactorRecord(kind, key, key, p, info, robust)
-        self.factors.append(record)
-        self._pending_graph.add(self._factor(record))
+        """Constraint ``x_key = pose`` (an anchor, or an absolute pose from a localizer)."""
         if kind == 'prior':
             self.stats.priors += 1
+        return self._add(kind, key, key, pose, information, robust, f'{kind} on keyframe {key}')
+
+    def _add(self, kind, i, j, value, information, robust, what) -> FactorRecord:
+        z = np.array([value.x, value.y, value.theta]) if isinstance(value, Pose2D) \
+            else np.asarray(value, np.float64)
+        record = FactorRecord(kind, i, j, z, self._checked(information, what), robust)
+        self.factors.append(record)
+        self._pending_graph.add(self._factor(record))
         return record
 
     def _factor(self, record: FactorRecord):
