@@ -11,7 +11,12 @@ from mapping_helpers import DATA
 from semantic_nav.geometry import Pose2D
 from semantic_nav.mapping import synthetic as syn
 from semantic_nav.mapping.carmen import read_carmen_log
-from semantic_nav.mapping.commands import carmen_config, compare_with_reference, feed_carmen
+from semantic_nav.mapping.commands import (
+    carmen_config,
+    compare_with_reference,
+    feed_carmen,
+    reference_map_agreement,
+)
 from semantic_nav.mapping.config import load_mapping_config
 from semantic_nav.mapping.evaluation import align_se2, apply_se2, occupied_cells
 from semantic_nav.mapping.mapper import SemanticMapper
@@ -94,6 +99,10 @@ def test_loop_closures_remove_the_drift_of_the_raw_mit_csail_log():
     assert odometry.rms > 5.0                 # raw odometry drifts by metres
     assert estimate.rms < 0.4 and estimate.max < 1.0
     assert len(mapper.loop_closures) >= 20
+    # and the map's walls fall onto the walls of the map built from the corrected poses
+    raw_walls, our_walls = reference_map_agreement(log, reference, CONFIG, mapper.snapshot(),
+                                                   mapper.scan_trajectory()[1])
+    assert raw_walls[0] < 0.2 and our_walls[0] > 0.5 and our_walls[1] > 0.8
     # without loop closures, scan matching alone still leaves metres of error
     _, open_loop = _map_log('mit-csail.clf.gz', loop_closure={'enabled': False})
     _, drift, _ = compare_with_reference(log, reference, open_loop.scan_trajectory()[1])

@@ -17,9 +17,11 @@ from semantic_nav.mapping.carmen import CarmenError, CarmenLog, read_carmen_log
 from semantic_nav.mapping.config import MappingConfig, load_mapping_config
 from semantic_nav.mapping.evaluation import (
     TrajectoryError,
+    align_se2,
     match_scans_by_ranges,
     occupied_cells,
     trajectory_error,
+    wall_agreement,
 )
 from semantic_nav.mapping.graph_files import GraphFileError, read_pose_graph, write_g2o
 from semantic_nav.mapping.mapper import SemanticMapper
@@ -46,20 +48,44 @@ def carmen_config(config: MappingConfig, log: CarmenLog) -> MappingConfig:
     return config.with_section('laser', mount=(mount.x, mount.y, mount.theta), frame_id='')
 
 
-def compare_with_reference(log: CarmenLog, reference: CarmenLog,
-                           estimate: np.ndarray) -> tuple[TrajectoryError, TrajectoryError, int]:
-    """(odometry error, estimate error, pairs): both trajectories against the reference log's
-    poses, on the scans the two logs share (matched by their range readings)."""
+def _common_scans(log: CarmenLog, reference: CarmenLog) -> tuple[np.ndarray, np.ndarray]:
     pairs = match_scans_by_ranges([s.scan.ranges for s in log.scans],
                                   [s.scan.ranges for s in reference.scans])
     if len(pairs) < 3:
         raise CarmenError(reference.source, None, f'only {len(pairs)} scans in common with '
                           f'{log.source}: not a corrected version of the same log')
-    ia = np.array([p[0] for p in pairs])
-    ib = np.array([p[1] for p in pairs])
+    return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+
+
+def compare_with_reference(log: CarmenLog, reference: CarmenLog,
+                           estimate: np.ndarray) -> tuple[TrajectoryError, TrajectoryError, int]:
+    """(odometry error, estimate error, pairs): both trajectories against the reference log's
+    poses, on the scans the two logs share (matched by their range readings)."""
+    ia, ib = _common_scans(log, reference)
     truth = reference.robot_poses()[ib]
     return (trajectory_error(log.robot_poses()[ia], truth),
-            trajectory_error(estimate[ia], truth), len(pairs))
+            trajectory_error(estimate[ia], truth), len(ia))
+
+
+def reference_map_agreement(log: CarmenLog, reference: CarmenLog, config: MappingConfig,
+                            smap, estimate: np.ndarray,
+                            tolerances=(0.1, 0.25)) -> tuple[list[float], list[float]]:
+    """(wall agreement of the map from the log's own poses, of ``smap``) at each tolerance
+    [m] with the map built from the reference log's poses (scan matching off), each aligned
+    by its trajectory."""
+    ia, ib = _common_scans(log, reference)
+    truth = reference.robot_poses()[ib]
+    plain = config.with_section('scan_matching', enabled=False) \
+        .with_section('loop_closure', enabled=False)
+    ref_mapper = SemanticMapper(carmen_config(plain, reference), load_label_set())
+    feed_carmen(ref_mapper, reference)
+    ref_map = ref_mapper.snapshot()
+    raw_mapper = SemanticMapper(carmen_config(plain, log), load_label_set())
+    feed_carmen(raw_mapper, log)
+    raw_map = raw_mapper.snapshot()
+    raw_t, our_t = align_se2(log.robot_poses()[ia], truth), align_se2(estimate[ia], truth)
+    return ([wall_agreement(raw_map, ref_map, raw_t, t) for t in tolerances],
+            [wall_agreement(smap, ref_map, our_t, t) for t in tolerances])
 
 
 def _cmd_map_carmen(args: argparse.Namespace) -> int:
@@ -115,6 +141,10 @@ def _cmd_map_carmen(args: argparse.Namespace) -> int:
         print(f'against {reference.source} ({n} common scans, after a rigid alignment):')
         print(f'  input poses: {odom_err.summary()}')
         print(f'  mapper     : {est_err.summary()}')
+        raw_walls, our_walls = reference_map_agreement(log, reference, config, smap, poses)
+        print(f'  occupied cells within 0.1 / 0.25 m of an occupied cell of the map built from '
+              f'the reference poses: input poses {raw_walls[0]:.1%} / {raw_walls[1]:.1%}, '
+              f'mapper {our_walls[0]:.1%} / {our_walls[1]:.1%}')
     if args.out:
         saved = mapper.save(args.out)
         print(f'saved {saved.header} (+ {saved.occupancy_yaml.name}, '

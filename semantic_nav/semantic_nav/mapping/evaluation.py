@@ -90,3 +90,24 @@ def match_scans_by_ranges(ranges_a: list[np.ndarray], ranges_b: list[np.ndarray]
 def occupied_cells(state: np.ndarray) -> int:
     """Number of occupied cells of a trinary map: a blurred (mis-aligned) map has more."""
     return int(np.count_nonzero(np.asarray(state) == 100))
+
+
+def wall_agreement(smap, reference, transform: np.ndarray, tolerance: float = 0.1) -> float:
+    """Fraction of ``smap``'s occupied cells that lie within ``tolerance`` [m] of an occupied
+    cell of ``reference`` once carried into its frame by ``transform`` [x, y, θ] (e.g. the
+    trajectory alignment of :func:`align_se2`). A smeared or doubled map scores low; unlike a
+    count of occupied cells this stays meaningful for badly distorted maps."""
+    from scipy.ndimage import distance_transform_edt
+
+    rows, cols = np.nonzero(smap.occupancy_state() == 100)
+    if rows.size == 0:
+        return 0.0
+    x, y = smap.geometry.cell_to_world(rows, cols)
+    moved = apply_se2(transform, np.column_stack((x, y, np.zeros_like(x))))
+    g = reference.geometry
+    distance = distance_transform_edt(reference.occupancy_state() != 100) * g.resolution
+    r, c = g.world_to_cell(moved[:, 0], moved[:, 1])
+    inside = g.contains(r, c)
+    near = np.zeros(rows.size, bool)
+    near[inside] = distance[r[inside], c[inside]] <= tolerance
+    return float(np.mean(near))
