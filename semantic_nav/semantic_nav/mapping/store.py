@@ -12,8 +12,9 @@ Memory: a 360-beam scan costs about 1.5 kB, a 13-class semantic event 60 B. The 
 a scan only when it integrates it, i.e. after the sensor moved ``integration.min_travel`` or
 turned ``integration.min_rotation`` (and semantic events only after ``semantic.min_travel``
 / ``min_rotation``), so the store grows with the distance driven, not with time or sensor
-rate: a robot parked for an hour adds nothing, one hour at 0.5 m/s adds ~18,000 scans
-(~27 MB at 360 beams).
+rate: a robot parked for an hour adds nothing; with the default 0.2 m gating one hour at
+0.5 m/s adds ~9,000 scans and as many semantic events (~15 MB at 360 beams, 13 classes;
+bench/mapping.py measures 8.2 kB per metre).
 """
 
 from __future__ import annotations
