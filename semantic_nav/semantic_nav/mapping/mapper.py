@@ -100,12 +100,8 @@ class _Keyframe:
     stamp_ns: int
     odom: Pose2D
     points: np.ndarray
-    """(N, 2) thinned returns of the keyframe scan in the base frame."""
-    angles: np.ndarray
-    """(B,) ascending beam angles of the keyframe scan in the base frame (laser at the mount
-    position) and ..."""
-    lengths: np.ndarray
-    """... their signed trace lengths, for the free-space check of loop closures."""
+    """(N, 2) thinned returns of the keyframe scan in the base frame (at most
+    ``scan_matching.max_points``: 9.6 kB)."""
     travel: float
     """Odometry path length from the start [m]."""
 
@@ -205,6 +201,7 @@ class SemanticMapper:
         self._prior_keyframes: set[int] = set()
         self._jump_deltas: deque[np.ndarray] = deque(maxlen=3)
         self._latest_pose: tuple | None = None
+        self._newest_beams: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
         self._travel = 0.0
         self._last_travel_pose: Pose2D | None = None
         self._stamp_ns = 0
@@ -419,11 +416,12 @@ class SemanticMapper:
                     abs(step.theta) < cfg.keyframes.angle:
                 return False
         points = self._keyframe_points(scan, lengths)
+        keyframe = _Keyframe(scan.stamp_ns, odom, points, self._travel)
+        # the newest keyframe's beams, for the free-space check of its loop closures
         a0, inc = sensor_angles(scan, cfg.laser)
-        angles = cfg.laser.mount[2] + a0 + inc * np.arange(scan.size)
+        angles = a0 + inc * np.arange(scan.size)
         order = np.argsort(angles, kind='stable')
-        keyframe = _Keyframe(scan.stamp_ns, odom, points, angles[order], lengths[order],
-                             self._travel)
+        self._newest_beams = (angles[order], lengths[order])
         pg = cfg.pose_graph
         if not self._keyframes:
             start = self._map_from_odom_start
@@ -565,8 +563,7 @@ class SemanticMapper:
         sensor = compose(result.pose, mount)
         inv = between(sensor, np.zeros(3))
         local = transform(reference.points, inv)
-        violation, considered = free_space_violation(
-            self._keyframes[key].angles - mount[2], self._keyframes[key].lengths, local)
+        violation, considered = free_space_violation(*self._newest_beams, local)
         if violation > lc.max_free_space_violation:
             self.stats.loop_free_space += 1
             return None
