@@ -20,6 +20,7 @@ messages once and counts what it had to refuse (NodeHealth). Map messages are bu
 
 from __future__ import annotations
 
+import traceback
 from pathlib import Path
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
@@ -116,6 +117,10 @@ class SemanticMapperNode(Node):
         except (PoseGraphError, GridLimitError) as exc:
             # the map is kept as it was before this input; the node goes on
             self.health.reject(f'{kind}_failed', str(exc))
+        except Exception as exc:  # a bug must not take the robot's map down with it
+            self.get_logger().error(f'{kind}: unexpected {type(exc).__name__}: {exc}\n'
+                                    f'{traceback.format_exc()}')
+            self.health.reject(f'{kind}_error', f'{type(exc).__name__}: {exc}')
         else:
             self.health.ok(kind)
 
