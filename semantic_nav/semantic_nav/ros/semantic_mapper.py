@@ -66,6 +66,9 @@ PARAMS = (
           read_only=True),
     Param('domain', '', 'label-set domain of places.yaml ("" = its default_domain); '
           'posteriors must carry exactly these classes', read_only=True),
+    Param('posterior_tolerance', -1.0, 'seconds between a posterior and the scan it is paired '
+          'with, at most (< 0: association.posterior_tolerance of mapping.yaml)',
+          min=-1.0, max=10.0, read_only=True),
     Param('publish_period', 2.0, 'seconds between map publications (only when changed)',
           min=0.05, max=600.0, read_only=True),
     Param('save_path', 'semantic_map', 'DIR/NAME that ~/save_map writes (NAME.yaml, .pgm, '
@@ -83,6 +86,9 @@ class SemanticMapperNode(Node):
         self.params = declare_parameters(self, PARAMS)
         self.health = NodeHealth(self)
         config = load_mapping_config(self.params['config_file'] or None)
+        if self.params['posterior_tolerance'] >= 0:
+            config = config.with_section('association',
+                                         posterior_tolerance=self.params['posterior_tolerance'])
         labels = load_label_set(self.params['labels_file'] or None,
                                 domain=self.params['domain'] or None)
         self.mapper = SemanticMapper(config, labels, on_reject=self.health.reject,
