@@ -3,7 +3,8 @@
 from setuptools import find_packages, setup
 
 PACKAGE = 'semantic_nav'
-CONFIG_FILES = ['../config/costs.yaml', '../config/demo_world.yaml']
+CONFIG_FILES = ['../config/costs.yaml', '../config/demo_world.yaml',
+                '../config/mapping.yaml']
 
 setup(
     name=PACKAGE,
@@ -24,6 +25,7 @@ setup(
         'console_scripts': [
             'semantic-nav = semantic_nav.cli:main',
             'semantic_planner = semantic_nav.ros.planner_node:main',
+            'semantic_mapper = semantic_nav.ros.semantic_mapper:main',
         ],
     },
 )

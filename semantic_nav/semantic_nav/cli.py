@@ -4,6 +4,8 @@ Sub-commands:
   map-info MAP    summarise a saved semantic map (classes, size, labelled area per class)
   demo-world OUT  generate the simulated office-floor recording of `make demo`
   plan, regions, schedule, example-map   the semantic planner (semantic_nav.planning.commands)
+  map-carmen LOG  build a semantic/occupancy map from a CARMEN log (mapping.commands)
+  optimize-graph FILE   optimise a g2o/TORO pose graph (mapping.commands)
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import sys
 import numpy as np
 
 from semantic_nav.map_files import MapFileError, load_semantic_map
+from semantic_nav.mapping.commands import add_mapping_commands
 from semantic_nav.planning import commands as planning_commands
 from semantic_nav.semantic_map import UNKNOWN, SemanticMap
 from semantic_perception.common.config import ConfigError
@@ -77,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--duration', type=float, help='override the duration [s]')
     demo.set_defaults(func=_cmd_demo_world)
     planning_commands.add_commands(sub)
+    add_mapping_commands(sub)
     return parser
 
 
