@@ -86,6 +86,28 @@ class LaserScan2D:
         return self.angle_min + self.angle_increment * np.arange(self.size, dtype=np.float64)
 
 
+def scan_from_fields(stamp_ns: int, frame_id: str, angle_min: float, angle_max: float,
+                     angle_increment: float, range_min: float, range_max: float, ranges,
+                     intensities=()) -> LaserScan2D:
+    """A :class:`LaserScan2D` from the fields of a ``sensor_msgs/LaserScan`` (an rclpy message
+    in the node, a rosbags message in the replay), checking what the record alone cannot:
+    ``angle_max`` consistent with the beam count and the intensities' length. ScanError names
+    the problem."""
+    n = len(ranges)
+    if len(intensities) not in (0, n):
+        raise ScanError(f'{len(intensities)} intensities for {n} ranges')
+    if n > 1 and angle_increment != 0 and all(
+            math.isfinite(v) for v in (angle_min, angle_max, angle_increment)):
+        end = angle_min + angle_increment * (n - 1)
+        if abs(end - angle_max) > 1.5 * abs(angle_increment) + 1e-6:
+            raise ScanError(f'{n} ranges from angle_min {angle_min:.4f} by '
+                            f'{angle_increment:.6f} end at {end:.4f}, not at angle_max '
+                            f'{angle_max:.4f}')
+    values = np.asarray(ranges, dtype=np.float32)  # array('f') and ndarray: no copy
+    return LaserScan2D(int(stamp_ns), frame_id, float(angle_min), float(angle_increment),
+                       float(range_min), float(range_max), values if n else np.zeros(0))
+
+
 @dataclass(frozen=True)
 class BeamSummary:
     """How the beams of one scan were classified (for diagnostics)."""

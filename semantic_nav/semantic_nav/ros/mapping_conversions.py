@@ -18,7 +18,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from semantic_nav.geometry import Pose2D
-from semantic_nav.mapping.scan import LaserScan2D, ScanError
+from semantic_nav.mapping.scan import LaserScan2D, ScanError, scan_from_fields
 from semantic_nav.ros.conversions import MessageError, pose2d_from_msg
 from semantic_nav.semantic_map import UNKNOWN, SemanticMap
 from semantic_perception.ros.conversions import ns_to_stamp, stamp_to_ns
@@ -29,21 +29,10 @@ TRAJECTORY_TOPIC = 'semantic_map/trajectory'
 
 def scan_from_msg(msg: LaserScan) -> LaserScan2D:
     """``sensor_msgs/LaserScan`` -> LaserScan2D; MessageError naming the problem."""
-    n = len(msg.ranges)
-    if len(msg.intensities) not in (0, n):
-        raise MessageError(f'{len(msg.intensities)} intensities for {n} ranges')
-    if n > 1 and msg.angle_increment != 0 and all(
-            math.isfinite(v) for v in (msg.angle_min, msg.angle_max, msg.angle_increment)):
-        end = msg.angle_min + msg.angle_increment * (n - 1)
-        if abs(end - msg.angle_max) > 1.5 * abs(msg.angle_increment) + 1e-6:
-            raise MessageError(f'{n} ranges from angle_min {msg.angle_min:.4f} by '
-                               f'{msg.angle_increment:.6f} end at {end:.4f}, not at angle_max '
-                               f'{msg.angle_max:.4f}')
     try:
-        return LaserScan2D(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
-                           float(msg.angle_min), float(msg.angle_increment),
-                           float(msg.range_min), float(msg.range_max),
-                           np.frombuffer(msg.ranges, dtype=np.float32) if n else np.zeros(0))
+        return scan_from_fields(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                                msg.angle_min, msg.angle_max, msg.angle_increment,
+                                msg.range_min, msg.range_max, msg.ranges, msg.intensities)
     except ScanError as exc:
         raise MessageError(str(exc)) from exc
 
