@@ -76,37 +76,31 @@ def _visit(room: Room, into: float, corridor_side: float) -> list[tuple[float, f
 
 
 def route(plan: FloorPlan) -> list[tuple[float, float]]:
-    """One lap of waypoints [m, world frame], starting and ending in the lobby."""
+    """One lap of waypoints [m, world frame]: it starts and ends at the north-east corner of the
+    ring, visits every north room going west, the lobby, then every south room going east."""
     ring = plan.room('corridor')
     lane_s, lane_n = ring.y0 + 1.0, ring.y1 - 1.0          # centre lines of south/north legs
     lane_w, lane_e = ring.x0 + 1.0, ring.x1 - 1.0          # centre lines of west/east legs
-    by_x = sorted((r for r in plan.rooms if r.label != 'corridor' and r.name != 'lobby'),
-                  key=lambda r: r.door[0])
-    south = [r for r in by_x if abs(r.door[1] - ring.y0) < 1e-6]            # outer south
-    south_inner = [r for r in by_x if abs(r.door[1] - (ring.y0 + 2.0)) < 1e-6]
-    north = [r for r in by_x if abs(r.door[1] - ring.y1) < 1e-6][::-1]     # west-bound
-    north_inner = [r for r in by_x if abs(r.door[1] - (ring.y1 - 2.0)) < 1e-6][::-1]
+    rooms = [r for r in plan.rooms if r.label != 'corridor' and r.name != 'lobby']
+    north = sorted((r for r in rooms if r.door[1] > (ring.y0 + ring.y1) / 2),
+                   key=lambda r: -r.door[0])
+    south = sorted((r for r in rooms if r.door[1] < (ring.y0 + ring.y1) / 2),
+                   key=lambda r: r.door[0])
 
-    pts: list[tuple[float, float]] = [(3.0, 11.0), (lane_w - 0.5, 11.0), (lane_w, lane_s)]
-    for room in sorted(south + south_inner, key=lambda r: r.door[0]):
-        if abs(room.door[1] - ring.y0) < 1e-6:      # door on the outer (south) wall
-            pts += [(room.door[0], lane_s), (room.door[0], room.door[1] - 1.6),
-                    (room.door[0], lane_s)]
-        else:                                         # door on the inner block's south wall
-            pts += [(room.door[0], lane_s), (room.door[0], room.door[1] + 1.6),
-                    (room.door[0], lane_s)]
+    def visit(room: Room, lane: float) -> list[tuple[float, float]]:
+        x, y = room.door
+        inward = 1.6 if room.centre[1] > y else -1.6      # the room lies beyond its door
+        return [(x, lane), (x, y + inward), (x, lane)]
+
+    pts: list[tuple[float, float]] = [(lane_e, lane_n)]
+    for room in north:
+        pts += visit(room, lane_n)
+    pts += [(lane_w, lane_n), (lane_w, 11.0), (4.0, 11.0), (4.0, 18.5), (2.8, 19.2),
+            (3.2, 8.0), (4.3, 6.0), (4.0, 3.5), (2.6, 4.0), (2.2, 8.0), (3.0, 11.0),
+            (lane_w, 11.0), (lane_w, lane_s)]
+    for room in south:
+        pts += visit(room, lane_s)
     pts += [(lane_e, lane_s), (lane_e, lane_n)]
-    for room in sorted(north + north_inner, key=lambda r: -r.door[0]):
-        if abs(room.door[1] - ring.y1) < 1e-6:
-            pts += [(room.door[0], lane_n), (room.door[0], room.door[1] + 1.6),
-                    (room.door[0], lane_n)]
-        else:
-            pts += [(room.door[0], lane_n), (room.door[0], room.door[1] - 1.6),
-                    (room.door[0], lane_n)]
-    pts += [(lane_w, lane_n), (lane_w, 11.0), (lane_w, lane_s + 2.0), (lane_w, 11.0),
-            (4.0, 11.0), (4.0, 18.5), (2.8, 19.2), (3.2, 8.0), (4.3, 6.0), (4.0, 3.5),
-            (2.6, 4.0), (2.2, 8.0),
-            (3.0, 11.0)]
     return pts
 
 

@@ -33,7 +33,10 @@ class Room:
     x1: float
     y1: float
     door: tuple[float, float]
-    """A point in the doorway (on the wall line) [m]."""
+    """A point in the doorway the robot uses (on the wall line) [m]."""
+    other_doors: tuple[tuple[float, float], ...] = ()
+    """Further doorways (the inner offices open onto both legs of the ring: a shortcut the
+    planner may take at night but should avoid in working hours)."""
 
     @property
     def centre(self) -> tuple[float, float]:
@@ -204,8 +207,11 @@ def office_floor(seed: int = 7, resolution: float = 0.05,
                    ('office C1', 'office', split2, split3), ('office C2', 'office', split3, ix1)]
     for i, (name, label, a, b) in enumerate(inner_rooms):
         on_south = i % 2 == 0
-        door = (float(rng.uniform(a + 1.0, b - 1.0)), iy0 if on_south else iy1)
-        rooms.append(Room(name, label, a, iy0, b, iy1, door))
+        through = label == 'office'
+        door = (float(rng.uniform(a + (1.5 if through else 1.0), b - 1.0)),
+                iy0 if on_south else iy1)
+        other = ((door[0], iy1 if on_south else iy0),) if through else ()
+        rooms.append(Room(name, label, a, iy0, b, iy1, door, other))
         canvas.label(a, iy0, b, iy1, k[label])
 
     # walls: building outline, ring, office partitions, inner block
@@ -231,14 +237,19 @@ def office_floor(seed: int = 7, resolution: float = 0.05,
     canvas.vwall(ring_x0, ring_y0, ring_y1)
     canvas.fill(ring_x0 - WALL, ring_y0 + 2.5, ring_x0 + WALL, ring_y1 - 2.5, False)
     for room in rooms:
-        if room.label == 'office' or room.label in ('kitchen', 'conference_room'):
-            canvas.hdoor(*room.door)
+        if room.label in ('office', 'kitchen', 'conference_room'):
+            for door in (room.door, *room.other_doors):
+                canvas.hdoor(*door)
 
     # furniture: desks in offices, a table in the conference room, counters in the kitchen,
     # a reception desk and plants in the lobby; pillars on the ring's inner wall
     for room in rooms:
         w, h = room.x1 - room.x0, room.y1 - room.y0
-        if room.label == 'office':
+        if room.label == 'office' and room.other_doors:
+            # a through-office: the desk stands against the west wall, clear of the passage
+            canvas.fill(room.x0 + 0.15, room.y0 + h * 0.3, room.x0 + 0.75, room.y0 + h * 0.3 + 1.6)
+            canvas.fill(room.x1 - 0.6, room.y0 + h * 0.6, room.x1 - 0.15, room.y0 + h * 0.6 + 0.9)
+        elif room.label == 'office':
             door_side_low = abs(room.door[1] - room.y0) < abs(room.door[1] - room.y1)
             desk_y = room.y1 - 0.9 if door_side_low else room.y0 + 0.3
             dx = float(rng.uniform(0.4, max(0.5, w - 2.2)))
