@@ -25,6 +25,11 @@ inflation:
 costmap:
   max_factor: 25.0
 
+# A goal by label ("kitchen": the nearest one) goes only to connected areas of that label of
+# at least this size [m²]; a few misclassified cells are not a kitchen.
+goals:
+  min_area: 2.0
+
 profiles:
   working_hours:
     description: People work in their offices; take the corridors instead.

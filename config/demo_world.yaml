@@ -33,7 +33,10 @@ classifier:
   rate: 5.0                # [Hz] camera frames
   offset: 0.05             # [s] camera clock offset from the laser (not synchronised)
   episode_frames: 4.0      # mean length of an error episode [frames]
-  margin: [2.0, 4.0]       # logit advantage of the reported class
+  margin: [2.0, 4.0]       # logit advantage of the reported class on a correct frame
+  error_margin: [0.8, 2.5] # ... on a wrong frame (a CNN is less sure when it is wrong)
+  hfov_deg: 60.0           # camera field of view: the true label is the place it sees
+  view_range: 5.0          # [m] how far the camera's view counts
   noise: 0.6               # logit noise of the other classes
   second_guess: 1.2        # logit bonus of the true class when wrong
   accuracy:                # designed top-1 accuracy per class (Table I: 100 % corridor .. 49 % lobby)

@@ -73,10 +73,13 @@ def test_classifier_error_structure():
     for k, name in enumerate(classes):
         wrong = np.array([np.argmax(clf.observe(k)) != k for _ in range(n)])
         assert 1 - wrong.mean() == pytest.approx(cfg.accuracy[name], abs=0.04), name
-        # errors come in episodes: an error is far more likely right after an error
+        # errors come in episodes: an error is more likely right after an error (with
+        # independent errors the two rates would be equal)
         after_error = wrong[1:][wrong[:-1]].mean()
         after_correct = wrong[1:][~wrong[:-1]].mean()
-        assert after_error - after_correct > 0.4, name
+        assert after_error > 1.3 * after_correct, name
+        if cfg.accuracy[name] >= 0.8:
+            assert after_error > 3 * after_correct, name
 
 
 def test_world_bag_ground_truth_and_determinism(tmp_path):

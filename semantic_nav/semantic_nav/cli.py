@@ -3,6 +3,7 @@
 Sub-commands:
   map-info MAP    summarise a saved semantic map (classes, size, labelled area per class)
   demo-world OUT  generate the simulated office-floor recording of `make demo`
+  replay BAG      replay a recording through the whole stack (semantic_nav.replay.commands)
   plan, regions, schedule, example-map   the semantic planner (semantic_nav.planning.commands)
   map-carmen LOG  build a semantic/occupancy map from a CARMEN log (mapping.commands)
   optimize-graph FILE   optimise a g2o/TORO pose graph (mapping.commands)
@@ -18,6 +19,7 @@ import numpy as np
 from semantic_nav.map_files import MapFileError, load_semantic_map
 from semantic_nav.mapping.commands import add_mapping_commands
 from semantic_nav.planning import commands as planning_commands
+from semantic_nav.replay.commands import add_replay_commands
 from semantic_nav.semantic_map import UNKNOWN, SemanticMap
 from semantic_perception.common.config import ConfigError
 
@@ -81,6 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.set_defaults(func=_cmd_demo_world)
     planning_commands.add_commands(sub)
     add_mapping_commands(sub)
+    add_replay_commands(sub)
     return parser
 
 

@@ -76,11 +76,14 @@ def _visit(room: Room, into: float, corridor_side: float) -> list[tuple[float, f
 
 
 def route(plan: FloorPlan) -> list[tuple[float, float]]:
-    """One lap of waypoints [m, world frame]: it starts and ends at the north-east corner of the
-    ring, visits every north room going west, the lobby, then every south room going east."""
+    """One lap of waypoints [m, world frame]. It starts and ends in the north corridor in front
+    of the through-office ``office C2`` (so a plan from the start pose can cut through the
+    offices or go round them), visits the north rooms going west, the lobby, the south rooms
+    going east, and the remaining north rooms coming back."""
     ring = plan.room('corridor')
     lane_s, lane_n = ring.y0 + 1.0, ring.y1 - 1.0          # centre lines of south/north legs
     lane_w, lane_e = ring.x0 + 1.0, ring.x1 - 1.0          # centre lines of west/east legs
+    start_x = plan.room('office C2').door[0]
     rooms = [r for r in plan.rooms if r.label != 'corridor' and r.name != 'lobby']
     north = sorted((r for r in rooms if r.door[1] > (ring.y0 + ring.y1) / 2),
                    key=lambda r: -r.door[0])
@@ -92,8 +95,8 @@ def route(plan: FloorPlan) -> list[tuple[float, float]]:
         inward = 1.6 if room.centre[1] > y else -1.6      # the room lies beyond its door
         return [(x, lane), (x, y + inward), (x, lane)]
 
-    pts: list[tuple[float, float]] = [(lane_e, lane_n)]
-    for room in north:
+    pts: list[tuple[float, float]] = [(start_x, lane_n)]
+    for room in (r for r in north if r.door[0] <= start_x):
         pts += visit(room, lane_n)
     pts += [(lane_w, lane_n), (lane_w, 11.0), (4.0, 11.0), (4.0, 18.5), (2.8, 19.2),
             (3.2, 8.0), (4.3, 6.0), (4.0, 3.5), (2.6, 4.0), (2.2, 8.0), (3.0, 11.0),
@@ -101,6 +104,9 @@ def route(plan: FloorPlan) -> list[tuple[float, float]]:
     for room in south:
         pts += visit(room, lane_s)
     pts += [(lane_e, lane_s), (lane_e, lane_n)]
+    for room in (r for r in north if r.door[0] > start_x):
+        pts += visit(room, lane_n)
+    pts.append((start_x, lane_n))
     return pts
 
 

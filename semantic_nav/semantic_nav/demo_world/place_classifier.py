@@ -9,8 +9,12 @@ robot:
 * errors correlated in time: a misclassification starts an *episode* that lasts a few frames
   (the camera keeps looking at the same confusing view), modelled as a two-state Markov chain
   whose stationary error rate equals 1 − accuracy;
-* confusions between similar classes (office ↔ conference room, corridor ↔ lobby, ...), and
-  the true class usually ranked second when wrong.
+* confusions between similar classes (office ↔ conference room, corridor ↔ lobby, ...), the
+  true class usually ranked second when wrong, and less confident outputs when wrong.
+
+The true class of a frame is the place the camera *sees* (the majority label of the floor
+visible in its field of view, :func:`viewed_place` in :mod:`world`), as a human labelling the
+images would judge it, not the room the robot stands in.
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ class ClassifierConfig:
     accuracy: Mapping[str, float] = field(default_factory=lambda: {
         'corridor': 0.95, 'office': 0.88, 'kitchen': 0.72, 'conference_room': 0.65,
         'lobby': 0.55})
-    """Designed per-class top-1 accuracy of the maximum-likelihood label."""
+    """Per-class top-1 accuracy of the maximum-likelihood label (the episode rate is
+    calibrated to give it)."""
     confusion: Mapping[str, Mapping[str, float]] = field(default_factory=lambda: {
         'office': {'conference_room': 0.5, 'corridor': 0.3, 'kitchen': 0.2},
         'corridor': {'lobby': 0.5, 'office': 0.4, 'conference_room': 0.1},
@@ -38,7 +43,9 @@ class ClassifierConfig:
     episode_frames: float = 4.0
     """Mean length of an error episode [frames]."""
     margin: tuple[float, float] = (2.0, 4.0)
-    """Logit advantage of the reported class, uniform in this range."""
+    """Logit advantage of the reported class on a correct frame, uniform in this range."""
+    error_margin: tuple[float, float] = (0.8, 2.5)
+    """The same on a wrong frame: a CNN is usually less sure when it is wrong."""
     noise: float = 0.6
     """Standard deviation of the other classes' logits."""
     second_guess: float = 1.2
@@ -70,16 +77,40 @@ class SimulatedPlaceClassifier:
                 self._confusion[i, i] = 0.0
             self._confusion[i] /= self._confusion[i].sum()
         self._error_class: int | None = None
+        # The wrong class does not always win the argmax inside an error episode (its margin is
+        # small and the true class gets a bonus), and noise makes a few correct frames wrong:
+        # choose the episode rate so that the realised top-1 accuracy is the configured one.
+        p_correct_wrong, p_error_wrong = self._argmax_error_rates()
+        target = 1.0 - self._accuracy
+        span = max(p_error_wrong - p_correct_wrong, 1e-6)
+        self._episode_rate = np.clip((target - p_correct_wrong) / span, 0.0, 0.95)
+
+    def _argmax_error_rates(self, samples: int = 20000) -> tuple[float, float]:
+        """P(argmax != true) on a correct frame and inside an error episode (Monte Carlo with
+        a fixed seed, independent of the classifier's stream)."""
+        rng = np.random.default_rng(20160516)
+        k = len(self.classes)
+        if k < 2:
+            return 0.0, 0.0
+        cfg = self.config
+        logits = rng.normal(0.0, cfg.noise, (samples, k))
+        correct = logits.copy()
+        correct[:, 0] += rng.uniform(*cfg.margin, samples)
+        wrong = logits
+        wrong[:, 1] += rng.uniform(*cfg.error_margin, samples)
+        wrong[:, 0] += cfg.second_guess
+        return (float(np.mean(np.argmax(correct, axis=1) != 0)),
+                float(np.mean(np.argmax(wrong, axis=1) != 0)))
 
     def reset(self) -> None:
         self._error_class = None
 
     def _step_state(self, true: int) -> int:
         """Advance the error-episode chain; return the class the frame will favour."""
-        acc = self._accuracy[true]
+        e = self._episode_rate[true]
         leave = 1.0 / max(self.config.episode_frames, 1.0)
-        # stationary error fraction e = enter / (enter + leave) = 1 - acc
-        enter = min(1.0, (1.0 - acc) / max(acc, 1e-9) * leave)
+        # stationary fraction of frames in an episode: enter / (enter + leave) = e
+        enter = min(1.0, e / max(1.0 - e, 1e-9) * leave)
         if self._error_class is not None and self.rng.random() < leave:
             self._error_class = None
         elif self._error_class is None and self.rng.random() < enter:
@@ -94,7 +125,8 @@ class SimulatedPlaceClassifier:
             self._error_class = None
         shown = self._step_state(true_label)
         logits = self.rng.normal(0.0, self.config.noise, len(self.classes))
-        logits[shown] += self.rng.uniform(*self.config.margin)
+        margin = self.config.margin if shown == true_label else self.config.error_margin
+        logits[shown] += self.rng.uniform(*margin)
         if shown != true_label:
             logits[true_label] += self.config.second_guess
         p = np.exp(logits - logits.max())

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import heapq
+import math
 import os
 import shutil
 from dataclasses import dataclass, field
@@ -26,7 +27,7 @@ import numpy as np
 from semantic_nav import bag_messages as bm
 from semantic_nav.demo_world.drive import DriveConfig, simulate
 from semantic_nav.demo_world.floor_plan import office_floor
-from semantic_nav.demo_world.laser import LaserConfig, scan
+from semantic_nav.demo_world.laser import LaserConfig, cast, scan
 from semantic_nav.demo_world.place_classifier import ClassifierConfig, SimulatedPlaceClassifier
 from semantic_nav.geometry import Pose2D
 from semantic_nav.ground_truth import FloorPlanTruth, write_floor_plan, write_places, write_poses
@@ -51,6 +52,8 @@ class DemoWorldConfig:
     laser: LaserConfig = field(default_factory=LaserConfig)
     classifier: ClassifierConfig = field(default_factory=ClassifierConfig)
     camera_offset: float = 0.05
+    camera_hfov: float = math.radians(60.0)
+    view_range: float = 5.0
     topics: dict[str, str] = field(default_factory=lambda: {
         'scan': '/scan', 'odom': '/odom', 'posterior': '/place_posterior', 'clock': '/clock',
         'tf': '/tf', 'tf_static': '/tf_static', 'ground_truth_pose': '/ground_truth/pose'})
@@ -99,8 +102,8 @@ def load_demo_world_config(path: str | os.PathLike | None = None, **overrides) -
                         dropout=la.get_float('dropout', min=0.0, max=1.0),
                         rate_hz=la.get_float('rate', min=0.1, max=100.0))
     c = root.mapping('classifier')
-    c.reject_unknown(('rate', 'offset', 'episode_frames', 'margin', 'noise', 'second_guess',
-                      'accuracy', 'confusion'))
+    c.reject_unknown(('rate', 'offset', 'episode_frames', 'margin', 'error_margin', 'noise',
+                      'second_guess', 'accuracy', 'confusion', 'hfov_deg', 'view_range'))
     domain = root.get_str('domain', 'office')
     classes = set(load_label_set(domain=domain).names)
     accuracy = {}
@@ -120,6 +123,8 @@ def load_demo_world_config(path: str | os.PathLike | None = None, **overrides) -
         accuracy=accuracy, confusion=confusion,
         episode_frames=c.get_float('episode_frames', min=1.0, max=1000.0),
         margin=tuple(c.get_float_list('margin', length=2, min=0.0, max=20.0)),
+        error_margin=tuple(c.get_float_list('error_margin', [0.8, 2.5], length=2, min=0.0,
+                                            max=20.0)),
         noise=c.get_float('noise', min=0.0, max=10.0),
         second_guess=c.get_float('second_guess', min=0.0, max=20.0),
         rate_hz=c.get_float('rate', min=0.1, max=100.0))
@@ -131,6 +136,8 @@ def load_demo_world_config(path: str | os.PathLike | None = None, **overrides) -
         resolution=root.get_float('resolution', min=0.01, max=0.2),
         odom_rate=d.get_float('odom_rate', min=1.0, max=200.0), drive=drive, laser=laser,
         classifier=classifier, camera_offset=c.get_float('offset', min=0.0, max=10.0),
+        camera_hfov=math.radians(c.get_float('hfov_deg', 60.0, min=1.0, max=360.0)),
+        view_range=c.get_float('view_range', 5.0, min=0.1, max=100.0),
         topics=topics, frames=frames, source=str(path)), **overrides)
 
 
@@ -147,6 +154,28 @@ class DemoWorld:
     scans: int
     ml_accuracy: float
     length_m: float
+
+
+def viewed_place(plan, pose, hfov: float, view_range: float, rays: int = 21,
+                 step: float = 0.2) -> int:
+    """The place a forward camera at ``pose`` (x, y, θ) sees: the most frequent class among
+    floor points sampled every ``step`` along ``rays`` rays across its field of view, up to
+    ``view_range`` or the first obstacle. -1 if it sees no labelled floor."""
+    x, y, theta = pose
+    angles = theta + np.linspace(-hfov / 2, hfov / 2, rays)
+    dirs = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    reach = np.minimum(cast(plan.obstacles, (x, y), dirs, view_range), view_range)
+    t = np.arange(step / 2, view_range, step)
+    visible = t[None, :] < reach[:, None]
+    px = x + dirs[:, 0:1] * t[None, :]
+    py = y + dirs[:, 1:2] * t[None, :]
+    rows, cols = plan.geometry.world_to_cell(px[visible], py[visible])
+    inside = plan.geometry.contains(rows, cols)
+    found = plan.labels[rows[inside], cols[inside]]
+    found = found[found >= 0]
+    if found.size == 0:
+        return -1
+    return int(np.argmax(np.bincount(found, minlength=len(plan.classes))))
 
 
 def _stamps(start_ns: int, rate_hz: float, duration: float, offset: float = 0.0) -> np.ndarray:
@@ -183,11 +212,15 @@ def generate(out_dir: str | os.PathLike, config: DemoWorldConfig | None = None,
     scan_ns = _stamps(t0, config.laser.rate_hz, traj.duration)
     cam_ns = _stamps(t0, config.classifier.rate_hz, traj.duration, config.camera_offset)
     scan_true = at(scan_ns, traj.true)
-    cam_labels = np.array([plan.label_at(x, y) for x, y, _ in at(cam_ns, traj.true)])
-    # a camera frame exactly on a door threshold (-1 under the wall raster) keeps the last label
-    for i in range(len(cam_labels)):
-        if cam_labels[i] < 0:
-            cam_labels[i] = cam_labels[i - 1] if i else labels.index('lobby')
+    cam_poses = at(cam_ns, traj.true)
+    cam_labels = np.array([viewed_place(plan, pose, config.camera_hfov, config.view_range)
+                           for pose in cam_poses])
+    # where the robot stands: the environment of the accuracy table
+    cam_rooms = np.array([plan.label_at(x, y) for x, y, _ in cam_poses])
+    for series in (cam_labels, cam_rooms):  # a frame with nothing to go by keeps the last label
+        for i in range(len(series)):
+            if series[i] < 0:
+                series[i] = series[i - 1] if i else labels.index('corridor')
     classifier = SimulatedPlaceClassifier(labels.names, config.classifier, rng_classifier)
     frames, topics = config.frames, config.topics
     scan_period = 1.0 / config.laser.rate_hz
@@ -250,8 +283,8 @@ def generate(out_dir: str | os.PathLike, config: DemoWorldConfig | None = None,
             writer.write(connections[topic], stamp, bm.serialize(message))
             bar.update()
 
-    names = [labels.names[k] for k in cam_labels]
-    write_places(tmp / 'ground_truth' / 'places.csv', cam_ns, names, names)
+    write_places(tmp / 'ground_truth' / 'places.csv', cam_ns,
+                 [labels.names[k] for k in cam_labels], [labels.names[k] for k in cam_rooms])
     write_poses(tmp / 'ground_truth' / 'poses.csv', scan_ns, scan_true)
     write_floor_plan(tmp / 'ground_truth', FloorPlanTruth(plan.geometry, plan.labels,
                                                           labels.names, start))

@@ -38,7 +38,7 @@ from semantic_perception.common.labels import LabelSet, load_label_set
 LETHAL = math.inf
 """Cost factor of a cell the planner must not enter."""
 _LETHAL_WORD = 'lethal'
-_TOP_KEYS = ('version', 'domain', 'robot_radius', 'inflation', 'costmap', 'profiles',
+_TOP_KEYS = ('version', 'domain', 'robot_radius', 'inflation', 'costmap', 'goals', 'profiles',
              'schedule')
 _PROFILE_KEYS = ('description', 'labels', 'other_labels', 'unlabelled', 'unknown')
 
@@ -124,6 +124,9 @@ class CostConfig:
     inflation: Inflation = field(default_factory=Inflation)
     mask_max_factor: float = 20.0
     """Cost factor shown as 99 in the ``semantic_costmap`` mask (higher ones saturate)."""
+    goal_min_area: float = 2.0
+    """A label goal ("nearest kitchen") goes to connected areas of the label at least this
+    large [m²]: a few misclassified cells (a door seen from the corridor) are not a kitchen."""
     source: str = ''
 
     def __post_init__(self):
@@ -253,6 +256,9 @@ def parse_cost_config(root: ConfigNode, labels: LabelSet | None = None) -> CostC
                                                                          'costmap')
     costmap_node.reject_unknown(('max_factor',))
     mask_max = costmap_node.get_float('max_factor', 20.0, min=1.0, min_inclusive=False)
+    goals_node = root.mapping('goals', required=False) or ConfigNode({}, root.source, 'goals')
+    goals_node.reject_unknown(('min_area',))
+    goal_min_area = goals_node.get_float('min_area', 2.0, min=0.0, max=1e6)
 
     profile_nodes = root.mapping('profiles')
     profiles = {name: _parse_profile(name, node, labels)
@@ -276,7 +282,8 @@ def parse_cost_config(root: ConfigNode, labels: LabelSet | None = None) -> CostC
         if rules_node is not None and rules_node.value is not None else ()
     return CostConfig(domain=labels.domain, profiles=profiles,
                       schedule=Schedule(zone, default, rules), inflation=inflation,
-                      mask_max_factor=mask_max, source=root.source)
+                      mask_max_factor=mask_max, goal_min_area=goal_min_area,
+                      source=root.source)
 
 
 def load_cost_config(path: str | os.PathLike | None = None,

@@ -257,6 +257,16 @@ class SemanticPlanner:
             cells = self.layers.labels == k
             if not cells.any():
                 raise PlanningError(f'no cell of the map is labelled {name!r} yet')
+            ids, regions = self._regions
+            big = [r.id for r in regions if r.label == name
+                   and r.area >= self.config.goal_min_area]
+            if not big:
+                largest = max((r.area for r in regions if r.label == name), default=0.0)
+                raise PlanningError(f'no {name!r} area of at least '
+                                    f'{self.config.goal_min_area:g} m² in the map yet (the '
+                                    f'largest is {largest:.2f} m²; goals.min_area in '
+                                    'costs.yaml)')
+            cells = cells & np.isin(ids, big)
             targets = cells & np.isfinite(grid.factors)
             if not targets.any():
                 example = grid.why_lethal(*np.argwhere(cells)[0])

@@ -26,7 +26,8 @@ class FrameLabels:
     """What the stack said about one camera frame."""
 
     stamp_ns: int
-    ml: str
+    ml: str | None
+    """None when the source gave no per-frame likelihood."""
     map: str
     truth: str | None = None
     environment: str | None = None
@@ -77,9 +78,11 @@ def accuracy_table(frames: Sequence[FrameLabels]) -> AccuracyTable:
 
 
 def _acc(frames: Sequence[FrameLabels], which: str) -> float:
-    if not frames:
+    """Share of frames whose label equals the truth (NaN when no frame has that label)."""
+    known = [f for f in frames if getattr(f, which) is not None]
+    if not known:
         return float('nan')
-    return sum(getattr(f, which) == f.truth for f in frames) / len(frames)
+    return sum(getattr(f, which) == f.truth for f in known) / len(known)
 
 
 @dataclass(frozen=True)

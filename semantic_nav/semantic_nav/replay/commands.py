@@ -1,0 +1,68 @@
+"""``semantic-nav replay``: argument parsing only; the work is in :mod:`pipeline`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from semantic_perception.common.config import ConfigError
+
+
+def add_replay_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser('replay', help='replay a rosbag2 / ROS 1 bag through the whole stack',
+                       description='Feed a recording in order through perception (or the '
+                       'recorded posterior and the Bayes filter), the semantic mapper and the '
+                       'planner; write maps, plots, plans, accuracy tables and a report.')
+    p.add_argument('bag', help='rosbag2 directory (MCAP or sqlite3) or ROS 1 .bag file')
+    p.add_argument('--config', help='replay YAML (default: config/replay.yaml)')
+    p.add_argument('--out', required=True, help='output directory (replaced on success)')
+    p.add_argument('--ground-truth', help='ground-truth directory (default: BAG/../ground_truth '
+                   'when present)')
+    p.add_argument('--weights', help='Places CNN weights (image bags)')
+    p.add_argument('--ros', action='store_true',
+                   help='run the real ROS nodes on an executor instead, publishing the bag '
+                   'with /clock (checks the node wiring; slower)')
+    p.add_argument('--rate', type=float, default=10.0,
+                   help='with --ros: playback speed relative to real time (default 10)')
+    p.set_defaults(func=_cmd_replay)
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from semantic_nav.map_files import MapFileError
+    from semantic_nav.replay.bag_source import BagError
+    from semantic_nav.replay.config import load_replay_config
+    from semantic_nav.replay.pipeline import ReplayError, replay
+
+    try:
+        overrides = {}
+        if args.ground_truth is not None:
+            overrides['ground_truth'] = args.ground_truth
+        if args.weights:
+            overrides['weights'] = args.weights
+        config = load_replay_config(args.config, **overrides)
+        start = time.perf_counter()
+        if args.ros:
+            from semantic_nav.ros.replay_nodes import replay_with_nodes
+            summary = replay_with_nodes(args.bag, args.out, config, rate=args.rate)
+            print(summary)
+            return 0
+        result = replay(args.bag, args.out, config)
+    except (BagError, ReplayError, ConfigError, MapFileError) as exc:
+        print(f'semantic-nav replay: error: {exc}', file=sys.stderr)
+        return 2
+    wall = time.perf_counter() - start
+    print(f'replayed {result.duration_s:.1f} s of data in {wall:.1f} s '
+          f'({result.duration_s / wall:.1f}x real time) into {result.out}')
+    if result.accuracy is not None:
+        t = result.accuracy.total
+        print(f'place accuracy over {t.frames} frames: ML {100 * t.ml:.1f} %, '
+              f'MAP {100 * t.map:.1f} %')
+    if result.area is not None:
+        print(f'map-area accuracy {100 * result.area.accuracy:.1f} % '
+              f'(coverage {100 * result.area.coverage:.1f} %)')
+    for outcome in result.plans:
+        text = outcome.plan.summary() if outcome.plan is not None else outcome.error
+        print(f'plan at {outcome.time}: {text}')
+    print(f'report: {result.out / "report.md"}')
+    return 0

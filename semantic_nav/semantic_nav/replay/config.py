@@ -1,0 +1,108 @@
+"""``config/replay.yaml`` -> :class:`ReplayConfig` (validated once; errors name the key)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from semantic_perception.common.config import ConfigNode, find_config, load_config_file
+
+SOURCES = ('auto', 'recorded', 'perception')
+REFILTER = ('auto', 'always', 'never')
+ODOMETRY = ('auto', 'topic', 'laser')
+_TIME = re.compile(r'^([01]?\d|2[0-3]):([0-5]\d)(?::([0-5]\d))?$')
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    start: str | tuple[float, float] = 'first_pose'
+    """``first_pose`` or (x, y) [m] in the map frame."""
+    goal: str | tuple[float, float] = 'kitchen'
+    """A place label, a region name, or (x, y) [m] in the map frame."""
+    times: tuple[str, ...] = ('10:00', '22:00')
+    """Local times of day (HH:MM[:SS]) on the recording's first day."""
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    domain: str = ''
+    topics: dict[str, str] = field(default_factory=lambda: {
+        'scan': '/scan', 'odom': '/odom', 'pose': '/pose', 'posterior': '/place_posterior',
+        'image': '/image'})
+    source: str = 'auto'
+    refilter: str = 'auto'
+    stay_probability: float = 0.95
+    odometry: str = 'auto'
+    perception_config: str = ''
+    weights: str = ''
+    mapping_config: str = ''
+    costs_config: str = ''
+    ground_truth: str = 'auto'
+    truth_tolerance_s: float = 0.1
+    plans: PlanRequest = field(default_factory=PlanRequest)
+    map_name: str = 'map'
+    path: str = '<defaults>'
+
+    def resolve(self, value: str) -> Path | None:
+        """A path from the config, relative to the config file's directory; None if empty."""
+        if not value:
+            return None
+        p = Path(value).expanduser()
+        if not p.is_absolute() and self.path not in ('<defaults>', ''):
+            p = Path(self.path).parent / p
+        return p
+
+
+def _point_or_name(node: ConfigNode, key: str, default):
+    value = node.value.get(key, default) if isinstance(node.value, dict) else default
+    if isinstance(value, str) and value:
+        return value
+    if isinstance(value, list):
+        return tuple(node.get_float_list(key, length=2))
+    raise node.error('expected a name or [x, y]', key)
+
+
+def load_replay_config(path: str | os.PathLike | None = None, **overrides) -> ReplayConfig:
+    """Read ``config/replay.yaml`` (or ``path``); keyword overrides replace fields."""
+    path = Path(path) if path is not None else find_config('replay.yaml')
+    root = load_config_file(path)
+    root.reject_unknown(('version', 'domain', 'topics', 'posterior', 'odometry',
+                         'perception_config', 'weights', 'mapping_config', 'costs_config',
+                         'ground_truth', 'truth_tolerance', 'plans', 'map_name'))
+    if root.get_int('version', 1) != 1:
+        raise root.error('unsupported version (this release reads 1)', 'version')
+    topics_node = root.mapping('topics')
+    topics_node.reject_unknown(('scan', 'odom', 'pose', 'posterior', 'image'))
+    topics = {k: topics_node.get_str(k) for k in topics_node.keys()}
+    post = root.mapping('posterior')
+    post.reject_unknown(('source', 'refilter', 'stay_probability'))
+    plans = root.mapping('plans')
+    plans.reject_unknown(('start', 'goal', 'times'))
+    times = tuple(plans.get_str_list('times', ['10:00', '22:00'], allow_empty=False,
+                                     unique=False))
+    for t in times:
+        if not _TIME.match(t):
+            raise plans.error(f'{t!r} is not a time of day HH:MM[:SS] (quote it in YAML: '
+                              '"10:00")', 'times')
+    config = ReplayConfig(
+        domain=root.get_str('domain', ''),
+        topics=topics,
+        source=post.get_str('source', 'auto', choices=SOURCES),
+        refilter=post.get_str('refilter', 'auto', choices=REFILTER),
+        stay_probability=post.get_float('stay_probability', 0.95, min=0.0, max=1.0,
+                                        max_inclusive=False),
+        odometry=root.get_str('odometry', 'auto', choices=ODOMETRY),
+        perception_config=root.get_str('perception_config', ''),
+        weights=root.get_str('weights', ''),
+        mapping_config=root.get_str('mapping_config', ''),
+        costs_config=root.get_str('costs_config', ''),
+        ground_truth=root.get_str('ground_truth', 'auto'),
+        truth_tolerance_s=root.get_float('truth_tolerance', 0.1, min=0.0, max=60.0),
+        plans=PlanRequest(_point_or_name(plans, 'start', 'first_pose'),
+                          _point_or_name(plans, 'goal', 'kitchen'), times),
+        map_name=root.get_str('map_name', 'map', pattern=r'[A-Za-z0-9_.-]+'),
+        path=str(path))
+    return dataclasses.replace(config, **overrides)

@@ -1,0 +1,93 @@
+"""Odometry from the laser alone, for recordings without an odometry topic.
+
+Each scan is matched (the mapper's correlative search + point-to-line ICP, with its gates)
+against the last few scans, assembled in the odometry frame, starting from a constant-velocity
+guess. A rejected match keeps the guess, so the estimate degrades gracefully through
+featureless stretches; the count of rejected matches is reported. The poses then drive the
+mapper exactly like wheel odometry (its own scan matching and loop closures still run on top).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from semantic_nav.geometry import Pose2D
+from semantic_nav.mapping.config import MappingConfig
+from semantic_nav.mapping.scan import LaserScan2D, beam_lengths, hit_points
+from semantic_nav.mapping.scan_matching import (
+    MatchGates,
+    ReferenceCloud,
+    match,
+    thin_points,
+    transform,
+)
+
+
+@dataclass
+class LaserOdometryStats:
+    scans: int = 0
+    matched: int = 0
+    rejected: int = 0
+    too_few_points: int = 0
+
+
+class LaserOdometry:
+    """Incremental scan-to-local-map odometry (see module docstring)."""
+
+    def __init__(self, config: MappingConfig, history: int = 5,
+                 window: tuple[float, float, float] = (0.5, 0.5, 0.35)):
+        self.config = config
+        self.history = history
+        self.window = window
+        sm = config.scan_matching
+        self.gates = MatchGates(sm.min_points, sm.inlier_distance, sm.min_inlier_fraction,
+                                sm.max_rmse, sm.degeneracy_ratio)
+        self._clouds: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=history)
+        self._pose = np.zeros(3)
+        self._velocity = np.zeros(3)          # per scan, in the previous scan's frame
+        self.stats = LaserOdometryStats()
+
+    def _points(self, scan: LaserScan2D) -> np.ndarray:
+        lengths, _ = beam_lengths(scan, self.config.occupancy)
+        sm = self.config.scan_matching
+        points = thin_points(hit_points(scan, lengths, self.config.laser), sm.point_spacing)
+        if len(points) > sm.max_points:
+            points = points[np.linspace(0, len(points) - 1, sm.max_points).astype(int)]
+        return points
+
+    def add_scan(self, scan: LaserScan2D) -> tuple[int, Pose2D]:
+        """(stamp_ns, pose of the base in the odometry frame) after this scan."""
+        self.stats.scans += 1
+        points = self._points(scan)
+        previous = self._pose.copy()
+        guess = _compose(self._pose, self._velocity)
+        if self._clouds and len(points) >= self.gates.min_points:
+            local = np.vstack([transform(p, _between(guess, pose)) for pose, p in self._clouds])
+            sm = self.config.scan_matching
+            result = match(points, ReferenceCloud(local, sm.point_spacing), np.zeros(3),
+                           self.window, sm.point_spacing, 0.5 * np.pi / 180.0,
+                           sm.icp_iterations, sm.icp_max_distance, self.gates)
+            if result.accepted:
+                self._pose = _compose(guess, result.pose)
+                self.stats.matched += 1
+            else:
+                self._pose = guess
+                self.stats.rejected += 1
+        else:
+            self._pose = guess
+            if self._clouds:
+                self.stats.too_few_points += 1
+        self._velocity = _between(previous, self._pose)
+        self._clouds.append((self._pose.copy(), points))
+        return scan.stamp_ns, Pose2D(*self._pose)
+
+
+def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return Pose2D(*a).compose(Pose2D(*b)).as_array()
+
+
+def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return Pose2D(*a).between(Pose2D(*b)).as_array()

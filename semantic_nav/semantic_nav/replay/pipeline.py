@@ -1,0 +1,305 @@
+"""Launch-free replay: a recording through perception, the Bayes filter, the mapper and the
+planner, in one process, in recording order, deterministically.
+
+``replay(bag, out, config)`` writes into ``out`` (see docs/replay.md for the full list):
+the map (map_server YAML + PGM, semantic layers, label PNG with legend, pose graph,
+trajectory), the posterior timeline, the day/night plans, the accuracy tables when ground
+truth exists, and ``report.md`` / ``report.html``. Everything is first written to
+``out.partial/`` and renamed to ``out`` only when complete, so a failed replay never leaves
+outputs that look complete. Nothing in the outputs depends on the wall clock.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import shutil
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from semantic_nav.geometry import Pose2D
+from semantic_nav.mapping.config import load_mapping_config
+from semantic_nav.mapping.mapper import InputRejected, SemanticMapper
+from semantic_nav.replay import convert
+from semantic_nav.replay.bag_source import BagError, BagSource
+from semantic_nav.replay.config import ReplayConfig
+from semantic_nav.replay.evaluation import (
+    AccuracyTable,
+    AreaAccuracy,
+    FrameLabels,
+    accuracy_table,
+    attach_truth,
+    map_area_accuracy,
+)
+from semantic_nav.replay.laser_odometry import LaserOdometry, LaserOdometryStats
+from semantic_perception.common.labels import LabelSet, load_label_set
+from semantic_perception.common.posterior import PlacePosterior, PosteriorError
+from semantic_perception.common.progress import Progress
+from semantic_perception.likelihood_filter import LikelihoodFilter
+
+NS = 1_000_000_000
+
+
+class ReplayError(ValueError):
+    """The replay cannot run (bad bag, missing topics, inconsistent configuration)."""
+
+
+@dataclass
+class PlanOutcome:
+    time: str
+    when: dt.datetime
+    plan: object | None = None
+    error: str = ''
+
+
+@dataclass
+class ReplayResult:
+    out: Path
+    bag: Path
+    labels: LabelSet
+    posterior_source: str
+    odometry_source: str
+    messages: Counter = field(default_factory=Counter)
+    rejected: Counter = field(default_factory=Counter)
+    frames: list[FrameLabels] = field(default_factory=list)
+    posterior_rows: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    accuracy: AccuracyTable | None = None
+    area: AreaAccuracy | None = None
+    plans: list[PlanOutcome] = field(default_factory=list)
+    start_ns: int = 0
+    end_ns: int = 0
+    keyframes: int = 0
+    loop_closures: int = 0
+    laser_odometry: LaserOdometryStats | None = None
+    notes: list[str] = field(default_factory=list)
+    files: dict[str, str] = field(default_factory=dict)
+    world: str = ''
+    mapper: object = None
+
+    @property
+    def duration_s(self) -> float:
+        return (self.end_ns - self.start_ns) / NS
+
+
+def _ground_truth_dir(bag: Path, setting: str) -> Path | None:
+    if setting == '':
+        return None
+    if setting != 'auto':
+        return Path(setting)
+    for candidate in (bag.parent / 'ground_truth', bag / 'ground_truth'):
+        if (candidate / 'places.csv').is_file():
+            return candidate
+    return None
+
+
+class _PosteriorStage:
+    """Recorded posteriors (optionally re-filtered) or perception on images -> PlacePosterior
+    with the per-frame likelihood attached when there is one."""
+
+    def __init__(self, labels: LabelSet, config: ReplayConfig, source: str):
+        self.labels = labels
+        self.source = source
+        self.refilter = config.refilter
+        self.filter = LikelihoodFilter(labels, config.stay_probability)
+        self.categorizer = None
+        if source == 'perception':
+            from semantic_perception.categorizer import build_categorizer
+            from semantic_perception.perception_config import load_perception_config
+
+            pcfg = load_perception_config(config.resolve(config.perception_config))
+            if config.weights:
+                import dataclasses
+                pcfg = dataclasses.replace(pcfg, network=dataclasses.replace(
+                    pcfg.network, weights=str(config.resolve(config.weights))))
+            pcfg = _with_domain(pcfg, labels)
+            self.categorizer, _ = build_categorizer(pcfg)
+            if tuple(self.categorizer.labels) != labels.names:
+                raise ReplayError(f'perception publishes {self.categorizer.labels}, the map '
+                                  f'expects {labels.names}')
+
+    def from_recorded(self, post: PlacePosterior) -> PlacePosterior:
+        post = post.aligned_to(self.labels.names)
+        if self.refilter == 'always' or (self.refilter == 'auto' and post.likelihood is not None):
+            return self.filter.step(post)
+        return post
+
+    def from_image(self, stamp_ns: int, frame_id: str, rgb: np.ndarray) -> PlacePosterior:
+        return self.categorizer.process(rgb, stamp_ns, frame_id)
+
+
+def _with_domain(pcfg, labels: LabelSet):
+    import dataclasses
+    return dataclasses.replace(pcfg, domain=dataclasses.replace(pcfg.domain,
+                                                                domain=labels.domain))
+
+
+def _choose_sources(found: dict, config: ReplayConfig, weights: bool) -> tuple[str, str]:
+    if config.source == 'perception' and 'image' not in found:
+        raise ReplayError(f'posterior source "perception" but the bag has no image topic '
+                          f'({config.topics.get("image")})')
+    if config.source == 'perception' and not weights:
+        raise ReplayError('posterior source "perception" needs Places CNN weights (weights: '
+                          'in the replay config or network.weights in perception.yaml)')
+    if config.source == 'recorded' and 'posterior' not in found:
+        raise ReplayError(f'posterior source "recorded" but the bag has no '
+                          f'{config.topics.get("posterior")} topic')
+    if config.source == 'perception' or (config.source == 'auto' and 'image' in found
+                                         and weights):
+        posterior = 'perception'
+    elif 'posterior' in found:
+        posterior = 'recorded'
+    else:
+        posterior = 'none'
+    if config.odometry == 'topic' and 'odom' not in found:
+        raise ReplayError(f'odometry "topic" but the bag has no {config.topics.get("odom")}')
+    odometry = 'topic' if config.odometry == 'topic' or (
+        config.odometry == 'auto' and 'odom' in found) else 'laser'
+    return posterior, odometry
+
+
+def _has_weights(config: ReplayConfig) -> bool:
+    if config.weights:
+        return True
+    from semantic_perception.perception_config import load_perception_config
+    return bool(load_perception_config(config.resolve(config.perception_config))
+                .network.weights)
+
+
+def replay(bag: str | Path, out: str | Path, config: ReplayConfig,
+           progress: bool | None = None) -> ReplayResult:
+    """Replay ``bag`` into ``out`` (replaced on success). Raises ReplayError / BagError."""
+    from semantic_nav.replay.outputs import write_outputs
+
+    bag, out = Path(bag), Path(out)
+    labels = load_label_set(domain=config.domain or None)
+    mapping_config = load_mapping_config(config.resolve(config.mapping_config))
+    partial = out.with_name(out.name + '.partial')
+    if partial.exists():
+        shutil.rmtree(partial)
+    with BagSource(bag, config.topics) as source:
+        found = source.require(('scan',))
+        posterior_source, odometry_source = _choose_sources(found, config, _has_weights(config)
+                                                            if 'image' in found else False)
+        result = ReplayResult(partial, bag, labels, posterior_source, odometry_source,
+                              start_ns=source.start_ns, end_ns=source.end_ns)
+        if posterior_source == 'none':
+            result.notes.append('the bag has no place posterior or image topic: the map has '
+                                'occupancy only and no accuracy can be computed')
+        if odometry_source == 'laser':
+            result.notes.append('no odometry topic: odometry from scan matching (laser '
+                                'odometry)')
+        if found['scan'].msgtype.endswith('MultiEchoLaserScan'):
+            result.notes.append(f'{found["scan"].topic} is a MultiEchoLaserScan: the first '
+                                'echo of each beam is used')
+        _run(source, found, config, labels, mapping_config, result, progress)
+    partial.mkdir(parents=True, exist_ok=True)
+    write_outputs(result, config, partial)
+    if out.exists():
+        shutil.rmtree(out)
+    partial.rename(out)
+    result.out = out
+    return result
+
+
+def _run(source: BagSource, found: dict, config: ReplayConfig, labels: LabelSet,
+         mapping_config, result: ReplayResult, progress: bool | None) -> None:
+    def reject(kind: str, problem: str) -> None:
+        result.rejected[kind] += 1
+
+    mapper = SemanticMapper(mapping_config, labels, on_reject=reject)
+    stage = _PosteriorStage(labels, config, result.posterior_source) \
+        if result.posterior_source != 'none' else None
+    laser_odom = LaserOdometry(mapping_config) if result.odometry_source == 'laser' else None
+    roles = ['scan']
+    if result.odometry_source == 'topic':
+        roles.append('odom')
+    if 'pose' in found:
+        roles.append('pose')
+    if result.posterior_source == 'recorded':
+        roles.append('posterior')
+    elif result.posterior_source == 'perception':
+        roles.append('image')
+    total = sum(found[r].count for r in roles)
+
+    def feed_posterior(post: PlacePosterior) -> None:
+        result.frames.append(FrameLabels(post.stamp_ns, post.ml_label, post.map_label))
+        result.posterior_rows.append((post.stamp_ns, post.probabilities))
+        mapper.add_posterior(post)
+
+    with Progress(total, f'replay {result.bag.name}', enabled=progress) as bar:
+        for role, _, msg in source.messages(roles):
+            bar.update()
+            result.messages[role] += 1
+            try:
+                if role == 'scan':
+                    scan = convert.scan(msg)
+                    if laser_odom is not None:
+                        mapper.add_odometry(*laser_odom.add_scan(scan))
+                    mapper.add_scan(scan)
+                elif role == 'odom':
+                    mapper.add_odometry(*convert.odometry(msg))
+                elif role == 'pose':
+                    mapper.add_absolute_pose(*convert.localizer_pose(msg))
+                elif role == 'posterior':
+                    feed_posterior(stage.from_recorded(convert.posterior(msg)))
+                elif role == 'image':
+                    feed_posterior(stage.from_image(*convert.image_rgb(msg)))
+            except InputRejected as exc:
+                result.rejected[exc.kind] += 1
+            except convert.ConversionError as exc:
+                result.rejected[f'bad_{role}'] += 1
+                if result.rejected[f'bad_{role}'] == 1:
+                    result.notes.append(f'first malformed {role} message: {exc}')
+            except PosteriorError as exc:
+                result.rejected['bad_posterior'] += 1
+                if result.rejected['bad_posterior'] == 1:
+                    result.notes.append(f'first rejected posterior: {exc}')
+    mapper.flush()
+    if result.messages['scan'] == 0:
+        raise BagError(f'{result.bag}: the scan topic has no messages')
+    result.keyframes = mapper.num_keyframes
+    result.loop_closures = len(mapper.loop_closures)
+    result.laser_odometry = laser_odom.stats if laser_odom is not None else None
+    for kind, n in mapper.stats.rejected.items():
+        result.rejected[kind] += n
+    result.mapper = mapper  # the outputs stage saves it
+
+
+def plan_times(result: ReplayResult, times: tuple[str, ...], zone) -> list[dt.datetime]:
+    """The configured local times of day on the recording's first day (schedule time zone)."""
+    first = dt.datetime.fromtimestamp(result.start_ns / NS, tz=zone).date()
+    out = []
+    for text in times:
+        parts = [int(p) for p in text.split(':')]
+        out.append(dt.datetime(first.year, first.month, first.day, parts[0], parts[1],
+                               parts[2] if len(parts) > 2 else 0, tzinfo=zone))
+    return out
+
+
+def evaluate(result: ReplayResult, smap, config: ReplayConfig) -> None:
+    """Attach ground truth (when present) and compute the accuracy tables."""
+    from semantic_nav.ground_truth import GroundTruthError, load_ground_truth
+
+    truth_dir = _ground_truth_dir(result.bag, config.ground_truth)
+    if truth_dir is None:
+        return
+    try:
+        truth = load_ground_truth(truth_dir)
+    except GroundTruthError as exc:
+        result.notes.append(f'ground truth not used: {exc}')
+        return
+    unknown = sorted(set(truth.labels) - set(result.labels.names))
+    if unknown:
+        result.notes.append(f'ground truth names classes the label set lacks: {unknown}')
+    result.frames = attach_truth(result.frames, truth, int(config.truth_tolerance_s * NS))
+    if any(f.truth is not None for f in result.frames):
+        result.accuracy = accuracy_table(result.frames)
+    if truth.floor_plan is not None:
+        result.area = map_area_accuracy(smap, truth.floor_plan)
+
+
+def first_pose(mapper) -> Pose2D | None:
+    stamps, poses = mapper.scan_trajectory()
+    return Pose2D(*poses[0]) if len(stamps) else None
