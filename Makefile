@@ -43,8 +43,7 @@ test: setup
 	$(PY) -m pytest
 
 demo: setup
-	$(VENV)/bin/semantic-perception labels --domain office
-	$(VENV)/bin/semantic-perception labels --domain campus
+	$(VENV)/bin/semantic-nav demo --out demo_out
 
 bench: $(BENCH_STAMP)
 	$(PY) bench/run_all.py

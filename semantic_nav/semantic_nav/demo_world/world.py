@@ -156,6 +156,21 @@ class DemoWorld:
     length_m: float
 
 
+def config_digest(config: DemoWorldConfig) -> str:
+    """A digest of everything that shapes the generated world (to know when to regenerate)."""
+    import hashlib
+
+    return hashlib.sha256(repr(dataclasses.replace(config, source='')).encode()).hexdigest()[:16]
+
+
+def is_current(directory: str | os.PathLike, config: DemoWorldConfig) -> bool:
+    """True if ``directory`` holds a complete world generated from ``config``."""
+    world = Path(directory) / 'world.yaml'
+    if not world.is_file() or not (Path(directory) / 'bag' / 'metadata.yaml').is_file():
+        return False
+    return f'config_digest: {config_digest(config)}' in world.read_text(encoding='utf-8')
+
+
 def viewed_place(plan, pose, hfov: float, view_range: float, rays: int = 21,
                  step: float = 0.2) -> int:
     """The place a forward camera at ``pose`` (x, y, θ) sees: the most frequent class among
@@ -300,7 +315,8 @@ def generate(out_dir: str | os.PathLike, config: DemoWorldConfig | None = None,
         f'scans: {len(scan_ns)}\n'
         f'camera_frames: {len(cam_ns)}\n'
         f'simulated_ml_accuracy: {ml_accuracy:.4f}\n'
-        f'rooms: {len(plan.rooms)}\n'))
+        f'rooms: {len(plan.rooms)}\n'
+        f'config_digest: {config_digest(config)}\n'))
     if out.exists():
         shutil.rmtree(out)
     tmp.rename(out)

@@ -27,6 +27,36 @@ def add_replay_commands(sub: argparse._SubParsersAction) -> None:
                    help='with --ros: playback speed relative to real time (default 10)')
     p.set_defaults(func=_cmd_replay)
 
+    d = sub.add_parser('demo', help='the embedded demo: generate the simulated office floor '
+                       '(if needed) and replay it (what `make demo` runs)')
+    d.add_argument('--out', default='demo_out', help='output directory (default: demo_out): '
+                   'OUT/world (the recording) and OUT/replay (maps, plots, report)')
+    d.add_argument('--regenerate', action='store_true', help='generate the world even if an '
+                   'up-to-date one exists')
+    d.set_defaults(func=_cmd_demo)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from semantic_nav.demo_world.world import generate, is_current, load_demo_world_config
+    from semantic_nav.replay.config import load_replay_config
+    from semantic_nav.replay.pipeline import replay
+
+    out = Path(args.out)
+    world_config = load_demo_world_config()
+    if args.regenerate or not is_current(out / 'world', world_config):
+        start = time.perf_counter()
+        world = generate(out / 'world', world_config)
+        print(f'generated the demo world in {time.perf_counter() - start:.1f} s: '
+              f'{world.scans} scans, {world.frames} camera frames, {world.length_m:.0f} m '
+              'driven (the floor, robot and place classifier are SIMULATED)')
+    else:
+        print(f'using the up-to-date demo world in {out / "world"}')
+    start = time.perf_counter()
+    result = replay(out / 'world' / 'bag', out / 'replay', load_replay_config())
+    return _print_result(result, time.perf_counter() - start)
+
 
 def _cmd_replay(args: argparse.Namespace) -> int:
     from semantic_nav.map_files import MapFileError
@@ -51,7 +81,10 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     except (BagError, ReplayError, ConfigError, MapFileError) as exc:
         print(f'semantic-nav replay: error: {exc}', file=sys.stderr)
         return 2
-    wall = time.perf_counter() - start
+    return _print_result(result, time.perf_counter() - start)
+
+
+def _print_result(result, wall: float) -> int:
     print(f'replayed {result.duration_s:.1f} s of data in {wall:.1f} s '
           f'({result.duration_s / wall:.1f}x real time) into {result.out}')
     if result.accuracy is not None:

@@ -120,6 +120,12 @@ class _PosteriorStage:
                                   f'expects {labels.names}')
 
     def from_recorded(self, post: PlacePosterior) -> PlacePosterior:
+        if set(post.labels) != set(self.labels.names):
+            # systematic, not one bad message: stop with the fix instead of a map without labels
+            raise ReplayError(f'the recorded posteriors are over {list(post.labels)} but the '
+                              f'domain {self.labels.domain!r} has {list(self.labels.names)}; '
+                              'set domain: in the replay config to the one the bag was '
+                              'recorded with')
         post = post.aligned_to(self.labels.names)
         if self.refilter == 'always' or (self.refilter == 'auto' and post.likelihood is not None):
             return self.filter.step(post)
@@ -178,24 +184,29 @@ def replay(bag: str | Path, out: str | Path, config: ReplayConfig,
     partial = out.with_name(out.name + '.partial')
     if partial.exists():
         shutil.rmtree(partial)
-    with BagSource(bag, config.topics) as source:
-        found = source.require(('scan',))
-        posterior_source, odometry_source = _choose_sources(found, config, _has_weights(config)
-                                                            if 'image' in found else False)
-        result = ReplayResult(partial, bag, labels, posterior_source, odometry_source,
-                              start_ns=source.start_ns, end_ns=source.end_ns)
-        if posterior_source == 'none':
-            result.notes.append('the bag has no place posterior or image topic: the map has '
-                                'occupancy only and no accuracy can be computed')
-        if odometry_source == 'laser':
-            result.notes.append('no odometry topic: odometry from scan matching (laser '
-                                'odometry)')
-        if found['scan'].msgtype.endswith('MultiEchoLaserScan'):
-            result.notes.append(f'{found["scan"].topic} is a MultiEchoLaserScan: the first '
-                                'echo of each beam is used')
-        _run(source, found, config, labels, mapping_config, result, progress)
-    partial.mkdir(parents=True, exist_ok=True)
-    write_outputs(result, config, partial)
+    try:
+        with BagSource(bag, config.topics) as source:
+            found = source.require(('scan',))
+            posterior_source, odometry_source = _choose_sources(
+                found, config, _has_weights(config) if 'image' in found else False)
+            result = ReplayResult(partial, bag, labels, posterior_source, odometry_source,
+                                  start_ns=source.start_ns, end_ns=source.end_ns)
+            if posterior_source == 'none':
+                result.notes.append('the bag has no place posterior or image topic: the map '
+                                    'has occupancy only and no accuracy can be computed')
+            if odometry_source == 'laser':
+                result.notes.append('no odometry topic: odometry from scan matching (laser '
+                                    'odometry)')
+            if found['scan'].msgtype.endswith('MultiEchoLaserScan'):
+                result.notes.append(f'{found["scan"].topic} is a MultiEchoLaserScan: the '
+                                    'first echo of each beam is used')
+            _run(source, found, config, labels, mapping_config, result, progress)
+        partial.mkdir(parents=True, exist_ok=True)
+        write_outputs(result, config, partial)
+    except BaseException:
+        # never leave half-written outputs behind (out itself is untouched until now)
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
     if out.exists():
         shutil.rmtree(out)
     partial.rename(out)
