@@ -1,0 +1,172 @@
+"""Launch-free replay of a recording through the whole stack (demo world, short drive)."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+
+from semantic_nav.demo_world.world import generate, load_demo_world_config
+from semantic_nav.replay.bag_source import BagError
+from semantic_nav.replay.config import PlanRequest, load_replay_config
+from semantic_nav.replay.pipeline import ReplayError, replay
+from semantic_perception.common.config import ConfigError
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope='module')
+def world(tmp_path_factory):
+    """A 150 s drive of the demo floor (the north rooms and the first loop)."""
+    return generate(tmp_path_factory.mktemp('world') / 'demo',
+                    load_demo_world_config(duration=150.0), progress=False)
+
+
+def _config(**kwargs):
+    # 150 s cover the north rooms: the conference room is the place goal seen by then
+    return load_replay_config(plans=PlanRequest(goal='conference_room'), **kwargs)
+
+
+@pytest.fixture(scope='module')
+def replayed(world, tmp_path_factory):
+    out = tmp_path_factory.mktemp('replay')
+    first = replay(world.bag, out / 'a', _config(), progress=False)
+    second = replay(world.bag, out / 'b', _config(), progress=False)
+    return first, second
+
+
+def test_outputs_are_complete_and_byte_identical(replayed):
+    first, second = replayed
+    names = sorted(p.name for p in first.out.iterdir())
+    for expected in ('map.yaml', 'map.pgm', 'map.semantic.yaml', 'map.semantic.npz',
+                     'map.labels.png', 'map.graph.g2o', 'map.trajectory.tum', 'timeline.png',
+                     'plans.png', 'report.md', 'report.html', 'replay.yaml'):
+        assert expected in names, expected
+    assert names == sorted(p.name for p in second.out.iterdir())
+    for name in names:
+        assert (first.out / name).read_bytes() == (second.out / name).read_bytes(), name
+    assert not first.out.with_name(first.out.name + '.partial').exists()
+
+
+def test_filter_beats_per_frame_labels_and_the_map_is_labelled(replayed):
+    result, _ = replayed
+    assert result.posterior_source == 'recorded' and result.odometry_source == 'topic'
+    table = result.accuracy
+    assert table is not None and table.total.frames == result.messages['posterior'] == 750
+    assert table.total.map > table.total.ml + 0.03     # the Bayes filter helps clearly
+    assert result.area is not None and result.area.accuracy > 0.7
+    assert result.area.coverage > 0.5
+    assert result.keyframes > 20
+
+
+def test_report_says_the_classifier_is_simulated(replayed):
+    result, _ = replayed
+    text = (result.out / 'report.md').read_text()
+    assert 'SIMULATED' in text and 'Map-area accuracy' in text
+    assert '| weighted average | 750 |' in text
+    summary = yaml.safe_load((result.out / 'replay.yaml').read_text())
+    assert summary['accuracy']['frames'] == 750
+    assert [p['time'] for p in summary['plans']] == ['10:00', '22:00']
+    assert (result.out / 'report.html').read_text().count('<img ') >= 3
+
+
+def test_map_files_load_back(replayed):
+    from semantic_nav.map_files import load_semantic_map, read_map_server
+    result, _ = replayed
+    smap = load_semantic_map(result.out / 'map.semantic.yaml')
+    assert smap.labels.names == result.labels.names
+    occ = read_map_server(result.out / 'map.yaml')
+    np.testing.assert_array_equal(occ.state, smap.occupancy_state())
+
+
+def test_missing_topics_are_named(world, tmp_path):
+    config = load_replay_config(topics={'scan': '/laser', 'odom': '/odom',
+                                        'posterior': '/place_posterior'})
+    with pytest.raises(BagError, match=r'missing scan \(/laser\).*The bag has: /clock'):
+        replay(world.bag, tmp_path / 'out', config)
+    assert not (tmp_path / 'out').exists() and not (tmp_path / 'out.partial').exists()
+
+
+def test_truncated_bag_is_a_clear_error_and_leaves_no_outputs(world, tmp_path):
+    bag = tmp_path / 'cut'
+    shutil.copytree(world.bag, bag)
+    mcap = next(bag.glob('*.mcap'))
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    with pytest.raises(BagError, match='cannot open|truncated|corrupt'):
+        replay(bag, tmp_path / 'out', load_replay_config())
+    assert not any(tmp_path.glob('out*'))
+
+
+def test_a_failed_replay_keeps_the_previous_outputs(world, tmp_path):
+    out = tmp_path / 'out'
+    out.mkdir()
+    (out / 'report.md').write_text('previous run')
+    with pytest.raises(BagError):
+        replay(tmp_path / 'no-such-bag', out, load_replay_config())
+    assert (out / 'report.md').read_text() == 'previous run'
+
+
+def test_posteriors_of_another_domain_stop_the_replay(world, tmp_path):
+    with pytest.raises(ReplayError, match="domain 'campus' has"):
+        replay(world.bag, tmp_path / 'out', load_replay_config(domain='campus'))
+
+
+def test_bad_replay_config_names_the_key(tmp_path):
+    from semantic_perception.common.config import find_config
+    text = find_config('replay.yaml').read_text()
+    bad = tmp_path / 'replay.yaml'
+    bad.write_text(text.replace('source: auto', 'source: camera'))
+    with pytest.raises(ConfigError, match=r"posterior.source: 'camera' is not one of"):
+        load_replay_config(bad)
+    bad.write_text(text.replace('times: ["10:00", "22:00"]', 'times: ["25:00"]'))
+    with pytest.raises(ConfigError, match='plans.times'):
+        load_replay_config(bad)
+    bad.write_text(text.replace('  scan: /scan', '  scann: /scan'))
+    with pytest.raises(ConfigError, match='topics.scann: unknown key'):
+        load_replay_config(bad)
+
+
+def test_cli_replay(world, tmp_path, capsys):
+    from semantic_nav.cli import main
+    assert main(['replay', str(world.bag), '--out', str(tmp_path / 'o')]) == 0
+    out = capsys.readouterr().out
+    assert 'x real time' in out and 'MAP' in out and 'plan at 22:00' in out
+    # the default goal, a kitchen, is not in the map after 150 s: said, not fatal
+    assert "no 'kitchen' area" in out or "labelled 'kitchen'" in out
+    assert main(['replay', str(tmp_path / 'none'), '--out', str(tmp_path / 'p')]) == 2
+    assert 'no such bag' in capsys.readouterr().err
+
+
+def test_out_of_order_and_malformed_messages_are_counted(world, tmp_path):
+    """Re-record the bag with every 10th scan stamped in the past and a NaN posterior."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from semantic_nav.bag_messages import serialize, typestore
+    bag = tmp_path / 'shuffled'
+    ts = typestore()
+    with AnyReader([world.bag], default_typestore=ts) as reader, \
+            Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {c.topic: writer.add_connection(c.topic, c.msgtype, typestore=ts)
+                 for c in reader.connections}
+        scans = posts = 0
+        for conn, t, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == '/scan':
+                scans += 1
+                if scans % 10 == 0:
+                    msg.header.stamp.sec -= 5
+            if conn.topic == '/place_posterior':
+                posts += 1
+                if posts == 7:
+                    msg.position = msg.position.copy()
+                    msg.position[0] = float('nan')
+            writer.write(conns[conn.topic], t, serialize(msg))
+    result = replay(bag, tmp_path / 'out', _config(ground_truth=''))
+    assert result.rejected['bad_posterior'] == 1
+    assert sum(v for k, v in result.rejected.items() if 'scan' in k or 'stale' in k
+               or 'order' in k) >= scans // 10 - 1
+    assert (tmp_path / 'out' / 'report.md').is_file()
+    assert result.accuracy is None  # ground truth switched off
