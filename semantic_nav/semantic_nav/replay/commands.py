@@ -23,8 +23,8 @@ def add_replay_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument('--ros', action='store_true',
                    help='run the real ROS nodes on an executor instead, publishing the bag '
                    'with /clock (checks the node wiring; slower)')
-    p.add_argument('--rate', type=float, default=10.0,
-                   help='with --ros: playback speed relative to real time (default 10)')
+    p.add_argument('--rate', type=float, default=4.0,
+                   help='with --ros: playback speed relative to real time (default 4)')
     p.set_defaults(func=_cmd_replay)
 
     d = sub.add_parser('demo', help='the embedded demo: generate the simulated office floor '

@@ -1,0 +1,222 @@
+"""The replay's second mode: the real nodes in one process on an executor, fed by a bag player
+that publishes ``/clock`` -- the node wiring on recorded data, without launch files.
+
+``replay_with_nodes(bag, out, config)`` runs ``BagPlayer`` -> (``place_filter``) ->
+``semantic_mapper`` -> ``semantic_planner`` with ``use_sim_time``; when the bag is played it
+calls ``semantic_mapper/save_map`` (map files in ``out``) and asks the planner for the
+configured goal from the first trajectory pose. The nodes use a private ROS domain so a
+replay never talks to (or publishes ``/clock`` into) a live system.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import Counter
+from pathlib import Path
+
+import rclpy
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Path as PathMsg
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from semantic_nav.replay.bag_source import BagSource
+from semantic_nav.replay.config import ReplayConfig
+from semantic_nav.replay.pipeline import ReplayError
+from semantic_nav.ros.conversions import LATCHED_QOS, pose2d_from_msg, pose2d_to_msg
+from semantic_perception.ros.conversions import ns_to_stamp
+
+#: rclpy message classes per recorded type name
+_TYPES = {}
+
+
+def _message_class(msgtype: str):
+    if msgtype not in _TYPES:
+        package, _, name = msgtype.split('/')
+        module = __import__(f'{package}.msg', fromlist=[name])
+        _TYPES[msgtype] = getattr(module, name)
+    return _TYPES[msgtype]
+
+
+class BagPlayer(Node):
+    """Publishes a rosbag2's messages at ``rate`` × real time with ``/clock`` from their log
+    times; the recorded CDR bytes are published unchanged."""
+
+    def __init__(self, source: BagSource, topics: dict[str, str], rate: float = 10.0,
+                 period_s: float = 0.01, **kwargs):
+        super().__init__('bag_player', **kwargs)
+        self._source = source
+        self._reader = source.reader
+        self.rate = rate
+        self.published: Counter[str] = Counter()
+        found = source.present()
+        self._outputs = {}
+        wanted = {}
+        for role, out_topic in topics.items():
+            if role in found:
+                info = found[role]
+                self._outputs[info.topic] = (self.create_publisher(
+                    _message_class(info.msgtype), out_topic, QoSProfile(depth=200)), role)
+                wanted[info.topic] = info
+        self._clock_pub = self.create_publisher(Clock, '/clock', 10)
+        connections = [c for c in self._reader.connections if c.topic in wanted]
+        self._messages = self._reader.messages(connections=connections)
+        self._pending = next(self._messages, None)
+        self._sim_ns = source.start_ns
+        self._wall_last = time.monotonic()
+        self.done = self._pending is None
+        self.create_timer(period_s, self._tick)
+
+    def _tick(self) -> None:
+        now = time.monotonic()
+        self._sim_ns += int((now - self._wall_last) * self.rate * 1e9)
+        self._wall_last = now
+        while self._pending is not None and self._pending[1] <= self._sim_ns:
+            conn, _, raw = self._pending
+            publisher, role = self._outputs[conn.topic]
+            publisher.publish(bytes(raw))
+            self.published[role] += 1
+            self._pending = next(self._messages, None)
+        self._clock_pub.publish(Clock(clock=ns_to_stamp(self._sim_ns)))
+        if self._pending is None:
+            self.done = True
+
+
+def _sim_time(**extra) -> list[Parameter]:
+    return [Parameter('use_sim_time', value=True)] + [Parameter(k, value=v)
+                                                        for k, v in extra.items()]
+
+
+def _records_likelihoods(source: BagSource) -> bool:
+    """Whether the recorded posteriors carry per-frame likelihoods (JointState effort)."""
+    for _, _, msg in source.messages(['posterior']):
+        return len(msg.effort) > 0
+    return False
+
+
+def replay_with_nodes(bag: str | Path, out: str | Path, config: ReplayConfig,
+                      rate: float = 4.0, domain_id: int | None = None,
+                      settle_s: float = 3.0, timeout_s: float | None = None) -> str:
+    """Play ``bag`` through the real nodes; returns a summary (see module docstring)."""
+    from semantic_nav.ros.planner_node import SemanticPlannerNode
+    from semantic_nav.ros.semantic_mapper import SemanticMapperNode
+    from semantic_perception.ros.place_filter import PlaceFilterNode
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    domain = domain_id if domain_id is not None else int(os.environ.get(
+        'SEMANTIC_NAV_REPLAY_DOMAIN', 100 + os.getpid() % 100))
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    nodes: list[Node] = []
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        with BagSource(bag, config.topics) as source:
+            if not source.reader.is2:
+                raise ReplayError(f'{bag}: the node mode plays rosbag2 only; convert this ROS 1 '
+                                  'bag with `rosbags-convert` (the launch-free replay reads it '
+                                  'directly)')
+            found = source.require(('scan',), ('odom',))
+            refilter = 'posterior' in found and config.refilter != 'never' and (
+                config.refilter == 'always' or _records_likelihoods(source))
+        with BagSource(bag, config.topics) as source:
+            topics = {'scan': 'scan', 'odom': 'odom', 'pose': 'pose',
+                      'posterior': 'recorded/place_posterior' if refilter else 'place_posterior'}
+            player = BagPlayer(source, topics, rate, context=context)
+            nodes.append(player)
+            domain_param = {'domain': config.domain} if config.domain else {}
+            if refilter:
+                nodes.append(PlaceFilterNode(
+                    context=context, parameter_overrides=_sim_time(
+                        stay_probability=config.stay_probability, **domain_param),
+                    cli_args=['--ros-args', '-r', 'place_likelihood:=recorded/place_posterior']))
+            mapper_params = {'save_path': str(out / config.map_name), **domain_param}
+            if config.mapping_config:
+                mapper_params['config_file'] = str(config.resolve(config.mapping_config))
+            mapper = SemanticMapperNode(context=context,
+                                        parameter_overrides=_sim_time(**mapper_params))
+            planner_params = dict(domain_param)
+            if config.costs_config:
+                planner_params['costs_file'] = str(config.resolve(config.costs_config))
+            planner = SemanticPlannerNode(
+                context=context, parameter_overrides=_sim_time(**planner_params),
+                cli_args=['--ros-args', '-r', 'pose:=replay/robot_pose', '-r',
+                          'odom:=replay/unused_odom'])
+            client = Node('replay_client', context=context)
+            nodes += [mapper, planner, client]
+            for node in nodes:
+                executor.add_node(node)
+            plans: list[PathMsg] = []
+            trajectory: list[PathMsg] = []
+            labels: list[str] = []
+            client.create_subscription(PathMsg, 'plan', plans.append, LATCHED_QOS)
+            client.create_subscription(PathMsg, 'semantic_map/trajectory', trajectory.append,
+                                       LATCHED_QOS)
+            client.create_subscription(String, 'place_label', lambda m: labels.append(m.data),
+                                       10)
+            pose_pub = client.create_publisher(PoseWithCovarianceStamped, 'replay/robot_pose',
+                                               10)
+            goal_pub = client.create_publisher(String, 'semantic_goal', 10)
+            save = client.create_client(Trigger, 'semantic_mapper/save_map')
+
+            wall_start = time.monotonic()
+            limit = timeout_s if timeout_s is not None else \
+                (source.end_ns - source.start_ns) / 1e9 / rate * 3 + 60
+            while not player.done and time.monotonic() - wall_start < limit:
+                executor.spin_once(timeout_sec=0.01)
+            settle = time.monotonic() + settle_s
+            while time.monotonic() < settle:
+                executor.spin_once(timeout_sec=0.01)
+            lines = [f'played {sum(player.published.values())} messages at {rate:g}x '
+                     f'({dict(sorted(player.published.items()))}) in '
+                     f'{time.monotonic() - wall_start:.1f} s on ROS domain {domain}']
+            if not player.done:
+                lines.append('the player did not finish within the time limit')
+            if not save.wait_for_service(timeout_sec=5.0):
+                raise RuntimeError('semantic_mapper/save_map did not come up')
+            future = save.call_async(Trigger.Request())
+            deadline = time.monotonic() + 60
+            while not future.done() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+            result = future.result()
+            lines.append(f'semantic_mapper/save_map: {result.message if result else "no reply"}')
+            lines.append(f'mapper health: {dict(sorted(mapper.health.counts.items()))}, '
+                         f'rejected {dict(sorted(mapper.health.rejected.items()))}')
+            got, sent = mapper.health.counts['scan'], player.published['scan']
+            if got < sent:
+                lines.append(f'the mapper processed {got} of {sent} scans: the sensor-data QoS '
+                             'drops scans while the node is busy (lower --rate)')
+            if labels:
+                lines.append(f'place_label messages: {len(labels)} (last {labels[-1]!r})')
+            if trajectory and trajectory[-1].poses and isinstance(config.plans.goal, str):
+                first = pose2d_from_msg(trajectory[-1].poses[0].pose)
+                pose = PoseWithCovarianceStamped()
+                pose.header.frame_id = trajectory[-1].header.frame_id
+                pose.pose.pose = pose2d_to_msg(first)
+                n_plans = len(plans)
+                deadline = time.monotonic() + 20
+                while len(plans) == n_plans and time.monotonic() < deadline:
+                    pose_pub.publish(pose)
+                    goal_pub.publish(String(data=config.plans.goal))
+                    for _ in range(20):
+                        executor.spin_once(timeout_sec=0.01)
+                if len(plans) > n_plans:
+                    lines.append(f'semantic_planner answered semantic_goal '
+                                 f'{config.plans.goal!r} with a plan of '
+                                 f'{len(plans[-1].poses)} poses')
+                else:
+                    lines.append(f'semantic_planner gave no plan for {config.plans.goal!r} '
+                                 '(see its log)')
+            return '\n'.join(lines)
+    finally:
+        executor.shutdown()
+        for node in nodes:
+            node.destroy_node()
+        context.try_shutdown()
