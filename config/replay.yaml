@@ -13,6 +13,10 @@ topics:                    # bag topic per role (ROS 1 bags: names without the l
   pose: /pose              # optional localizer: PoseWithCovarianceStamped or PoseStamped
   posterior: /place_posterior   # sensor_msgs/JointState place posterior / likelihood
   image: /image            # sensor_msgs/Image or CompressedImage (used with perception weights)
+  tf_static: /tf_static    # tf2_msgs/TFMessage: the laser mount (base -> laser frame), if any
+
+use_tf_static: true        # take the laser mount from the bag's static transforms when they
+                           #   have it, instead of mapping.yaml's laser.mount
 
 posterior:
   source: auto             # auto: perception if the bag has images and weights are set, else

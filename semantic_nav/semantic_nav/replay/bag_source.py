@@ -23,6 +23,7 @@ ACCEPTED_TYPES: dict[str, tuple[str, ...]] = {
     'posterior': ('sensor_msgs/msg/JointState',),
     'image': ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage'),
     'clock': ('rosgraph_msgs/msg/Clock',),
+    'tf_static': ('tf2_msgs/msg/TFMessage',),
 }
 
 

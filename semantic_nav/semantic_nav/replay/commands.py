@@ -27,6 +27,15 @@ def add_replay_commands(sub: argparse._SubParsersAction) -> None:
                    help='with --ros: playback speed relative to real time (default 4)')
     p.set_defaults(func=_cmd_replay)
 
+    c = sub.add_parser('carmen-to-bag', help='convert a CARMEN log (.log, .clf, .gz) to a '
+                       'rosbag2 with /scan, /odom, /tf_static and /clock')
+    c.add_argument('log', help='CARMEN log')
+    c.add_argument('out', help='rosbag2 directory to write (replaced)')
+    c.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    c.add_argument('--range-max', type=float, help='laser range limit [m] (default: from the log, '
+                   'else 50)')
+    c.set_defaults(func=_cmd_carmen_to_bag)
+
     d = sub.add_parser('demo', help='the embedded demo: generate the simulated office floor '
                        '(if needed) and replay it (what `make demo` runs)')
     d.add_argument('--out', default='demo_out', help='output directory (default: demo_out): '
@@ -34,6 +43,19 @@ def add_replay_commands(sub: argparse._SubParsersAction) -> None:
     d.add_argument('--regenerate', action='store_true', help='generate the world even if an '
                    'up-to-date one exists')
     d.set_defaults(func=_cmd_demo)
+
+
+def _cmd_carmen_to_bag(args: argparse.Namespace) -> int:
+    from semantic_nav.mapping.carmen import CarmenError
+    from semantic_nav.replay.carmen_bag import carmen_to_bag
+
+    try:
+        path, scans = carmen_to_bag(args.log, args.out, args.storage, args.range_max)
+    except CarmenError as exc:
+        print(f'semantic-nav carmen-to-bag: error: {exc}', file=sys.stderr)
+        return 2
+    print(f'wrote {path}: {scans} scans (/scan, /odom, /tf_static, /clock)')
+    return 0
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:

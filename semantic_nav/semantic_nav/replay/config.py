@@ -31,7 +31,8 @@ class ReplayConfig:
     domain: str = ''
     topics: dict[str, str] = field(default_factory=lambda: {
         'scan': '/scan', 'odom': '/odom', 'pose': '/pose', 'posterior': '/place_posterior',
-        'image': '/image'})
+        'image': '/image', 'tf_static': '/tf_static'})
+    use_tf_static: bool = True
     source: str = 'auto'
     refilter: str = 'auto'
     stay_probability: float = 0.95
@@ -69,13 +70,13 @@ def load_replay_config(path: str | os.PathLike | None = None, **overrides) -> Re
     """Read ``config/replay.yaml`` (or ``path``); keyword overrides replace fields."""
     path = Path(path) if path is not None else find_config('replay.yaml')
     root = load_config_file(path)
-    root.reject_unknown(('version', 'domain', 'topics', 'posterior', 'odometry',
+    root.reject_unknown(('version', 'domain', 'topics', 'use_tf_static', 'posterior', 'odometry',
                          'perception_config', 'weights', 'mapping_config', 'costs_config',
                          'ground_truth', 'truth_tolerance', 'plans', 'map_name'))
     if root.get_int('version', 1) != 1:
         raise root.error('unsupported version (this release reads 1)', 'version')
     topics_node = root.mapping('topics')
-    topics_node.reject_unknown(('scan', 'odom', 'pose', 'posterior', 'image'))
+    topics_node.reject_unknown(('scan', 'odom', 'pose', 'posterior', 'image', 'tf_static'))
     topics = {k: topics_node.get_str(k) for k in topics_node.keys()}
     post = root.mapping('posterior')
     post.reject_unknown(('source', 'refilter', 'stay_probability'))
@@ -90,6 +91,7 @@ def load_replay_config(path: str | os.PathLike | None = None, **overrides) -> Re
     config = ReplayConfig(
         domain=root.get_str('domain', ''),
         topics=topics,
+        use_tf_static=root.get_bool('use_tf_static', True),
         source=post.get_str('source', 'auto', choices=SOURCES),
         refilter=post.get_str('refilter', 'auto', choices=REFILTER),
         stay_probability=post.get_float('stay_probability', 0.95, min=0.0, max=1.0,

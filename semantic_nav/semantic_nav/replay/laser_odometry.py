@@ -38,10 +38,14 @@ class LaserOdometry:
     """Incremental scan-to-local-map odometry (see module docstring)."""
 
     def __init__(self, config: MappingConfig, history: int = 5,
-                 window: tuple[float, float, float] = (0.5, 0.5, 0.35)):
+                 window: tuple[float, float, float] = (0.5, 0.5, 0.35),
+                 max_range: float = 15.0):
         self.config = config
         self.history = history
         self.window = window
+        self.max_range = max_range
+        """Returns farther than this [m] are not matched: near structure constrains the motion
+        best, and the matcher's likelihood field grows with the square of the extent."""
         sm = config.scan_matching
         self.gates = MatchGates(sm.min_points, sm.inlier_distance, sm.min_inlier_fraction,
                                 sm.max_rmse, sm.degeneracy_ratio)
@@ -53,7 +57,9 @@ class LaserOdometry:
     def _points(self, scan: LaserScan2D) -> np.ndarray:
         lengths, _ = beam_lengths(scan, self.config.occupancy)
         sm = self.config.scan_matching
-        points = thin_points(hit_points(scan, lengths, self.config.laser), sm.point_spacing)
+        points = hit_points(scan, lengths, self.config.laser)
+        points = thin_points(points[np.hypot(points[:, 0], points[:, 1]) <= self.max_range],
+                             sm.point_spacing)
         if len(points) > sm.max_points:
             points = points[np.linspace(0, len(points) - 1, sm.max_points).astype(int)]
         return points
@@ -67,8 +73,9 @@ class LaserOdometry:
         if self._clouds and len(points) >= self.gates.min_points:
             local = np.vstack([transform(p, _between(guess, pose)) for pose, p in self._clouds])
             sm = self.config.scan_matching
+            # a coarse correlative grid (0.1 m) is enough: ICP refines the pose
             result = match(points, ReferenceCloud(local, sm.point_spacing), np.zeros(3),
-                           self.window, sm.point_spacing, 0.5 * np.pi / 180.0,
+                           self.window, 0.1, 0.5 * np.pi / 180.0,
                            sm.icp_iterations, sm.icp_max_distance, self.gates)
             if result.accepted:
                 self._pose = _compose(guess, result.pose)

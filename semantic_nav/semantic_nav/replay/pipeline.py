@@ -197,6 +197,7 @@ def replay(bag: str | Path, out: str | Path, config: ReplayConfig,
             if odometry_source == 'laser':
                 result.notes.append('no odometry topic: odometry from scan matching (laser '
                                     'odometry)')
+            mapping_config = _laser_mount(source, found, config, mapping_config, result)
             if found['scan'].msgtype.endswith('MultiEchoLaserScan'):
                 result.notes.append(f'{found["scan"].topic} is a MultiEchoLaserScan: the '
                                     'first echo of each beam is used')
@@ -212,6 +213,33 @@ def replay(bag: str | Path, out: str | Path, config: ReplayConfig,
     partial.rename(out)
     result.out = out
     return result
+
+
+def _first(source: BagSource, role: str):
+    for _, _, msg in source.messages([role]):
+        return msg
+    return None
+
+
+def _laser_mount(source: BagSource, found: dict, config: ReplayConfig, mapping_config,
+                 result: ReplayResult):
+    """The mapping config with the laser mount of the bag's /tf_static, when it has one."""
+    from semantic_nav.replay.static_tf import StaticTransforms
+
+    if not config.use_tf_static or 'tf_static' not in found:
+        return mapping_config
+    tf = StaticTransforms()
+    for _, _, msg in source.messages(['tf_static']):
+        tf.add_message(msg)
+    scan = _first(source, 'scan')
+    odom = _first(source, 'odom') if 'odom' in found else None
+    base = odom.child_frame_id if odom is not None and odom.child_frame_id else 'base_link'
+    mount = tf.lookup(base, scan.header.frame_id) if scan is not None else None
+    if mount is None:
+        return mapping_config
+    result.notes.append(f'laser mount from /tf_static ({base} -> {scan.header.frame_id}): '
+                        f'x {mount.x:.3f} m, y {mount.y:.3f} m, yaw {mount.theta:.3f} rad')
+    return mapping_config.with_section('laser', mount=(mount.x, mount.y, mount.theta))
 
 
 def _run(source: BagSource, found: dict, config: ReplayConfig, labels: LabelSet,
