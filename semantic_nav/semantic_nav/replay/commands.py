@@ -93,12 +93,16 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         if args.weights:
             overrides['weights'] = args.weights
         config = load_replay_config(args.config, **overrides)
-        start = time.perf_counter()
         if args.ros:
-            from semantic_nav.ros.replay_nodes import replay_with_nodes
-            summary = replay_with_nodes(args.bag, args.out, config, rate=args.rate)
-            print(summary)
-            return 0
+            # the node layer runs in its own process: the CLI (a core module) never imports
+            # rclpy, and the replay's DDS participants live and die with that process
+            import subprocess
+            cmd = [sys.executable, '-m', 'semantic_nav.ros.replay_nodes', args.bag, '--out',
+                   args.out, '--rate', str(args.rate)]
+            if args.config:
+                cmd += ['--config', args.config]
+            return subprocess.run(cmd).returncode
+        start = time.perf_counter()
         result = replay(args.bag, args.out, config)
     except (BagError, ReplayError, ConfigError, MapFileError) as exc:
         print(f'semantic-nav replay: error: {exc}', file=sys.stderr)

@@ -220,3 +220,32 @@ def replay_with_nodes(bag: str | Path, out: str | Path, config: ReplayConfig,
         for node in nodes:
             node.destroy_node()
         context.try_shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m semantic_nav.ros.replay_nodes BAG --out DIR`` (what ``semantic-nav replay
+    --ros`` runs)."""
+    import argparse
+    import sys
+
+    from semantic_nav.replay.bag_source import BagError
+    from semantic_nav.replay.config import load_replay_config
+    from semantic_perception.common.config import ConfigError
+
+    parser = argparse.ArgumentParser(prog='semantic-nav replay --ros')
+    parser.add_argument('bag')
+    parser.add_argument('--out', required=True)
+    parser.add_argument('--config')
+    parser.add_argument('--rate', type=float, default=4.0)
+    args = parser.parse_args(argv)
+    try:
+        print(replay_with_nodes(args.bag, args.out, load_replay_config(args.config),
+                                rate=args.rate))
+    except (BagError, ReplayError, ConfigError, RuntimeError) as exc:
+        print(f'semantic-nav replay --ros: error: {exc}', file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
