@@ -9,8 +9,9 @@ Figures:
   alone (the baseline: no edge-group scoring);
 - the whole frame with the real network code: proposals + 100 crops + ImageNet AlexNet
   (full size, torchvision layout and BVLC CaffeNet, RANDOM weights written in the real file
-  formats -- the speed does not depend on the weight values) + boost [ms], float32 and
-  bfloat16 (issue 6 target: <= 500 ms).
+  formats -- the speed does not depend on the weight values) + boost [ms], exact float32 and
+  the shipped default precision (auto: bfloat16 on CPUs that compute it natively)
+  (issue 6 target: <= 500 ms).
 """
 
 from __future__ import annotations
@@ -130,15 +131,18 @@ def main() -> int:
         caffe = Path(tmp) / 'caffenet-random.caffemodel'
         write_caffemodel(random_caffenet(1000, seed=0), caffe)
         for weights, name in ((tv, 'torchvision AlexNet'), (caffe, 'CaffeNet')):
-            for precision in ('float32', 'bfloat16'):
+            from semantic_perception.network.model import resolve_precision
+            for precision in ('float32', 'auto'):   # auto: the shipped default
                 classifier = load_classifier(ClassifierSpec(weights, batch_size=100,
                                                             precision=precision))
                 booster = ObjectBooster(classifier, priors, settings, config.detections,
                                         batch_size=100)
-                bench.add(f'{name} {precision}: {len(crops)} crops classified',
+                label = precision if precision != 'auto' else \
+                    f'default (auto -> {resolve_precision("auto")})'
+                bench.add(f'{name} {label}: {len(crops)} crops classified',
                           time_call(lambda c=classifier: c.predict(crops), repeat=reps) * 1e3,
                           'ms', note='random weights, real loader and preprocessing')
-                bench.add(f'frame, {name} {precision}: proposals + 100 crops + CNN + boost',
+                bench.add(f'frame, {name} {label}: proposals + 100 crops + CNN + boost',
                           time_call(lambda b=booster: b.detect(image, place='kitchen'),
                                     repeat=reps) * 1e3, 'ms', '<= 500')
     print(f'(timed at {time.strftime("%Y-%m-%d %H:%M")}; the machine may be shared)')

@@ -116,7 +116,7 @@ def bench_networks(bench: Bench, repeat: int) -> None:
     x1n = x1.contiguous()
     torch.testing.assert_close(run_naive(x1n), model.forward(x1)[0], rtol=1e-3, atol=1e-6)
     ours, base = paired(lambda: model.forward(x1), lambda: run_naive(x1n), repeat * 4)
-    bench.add('CNN forward 1x227x227 (float32, default PASSIVE)', median(ours) * 1e3, 'ms',
+    bench.add('CNN forward 1x227x227 (float32, exact, PASSIVE)', median(ours) * 1e3, 'ms',
               target='<= 20',
               note=f'best {min(ours) * 1e3:.1f} ms; paper: 31 ms on a Quadro K4000 GPU')
     bench.add('  baseline: stock torch layers, NCHW', median(base) * 1e3, 'ms',
@@ -149,13 +149,29 @@ def bench_networks(bench: Bench, repeat: int) -> None:
 
     bf16 = NetworkModel(build_caffe_chain(net), InputSpec.caffe(), None, '<bench>', 'caffe',
                         precision='bfloat16')
-    bench.add('CNN forward 1x227x227 (bfloat16, optional)',
+    bench.add('CNN forward 1x227x227 (bfloat16)',
               time_call(lambda: bf16.forward(x1), repeat=repeat * 3) * 1e3, 'ms',
               note='not bit-exact; AMX/AVX512-BF16 CPUs')
     tb = time_call(lambda: bf16.forward(xb), repeat=max(2, repeat // 2))
     diff = float((bf16.forward(xb)[0] - model.forward(xb)[0]).abs().max())
-    bench.add('CNN batched throughput (bfloat16, optional)', batch / tb, 'images/s',
+    bench.add('CNN batched throughput (bfloat16)', batch / tb, 'images/s',
               note=f'max |prob - float32 prob| = {diff:.2g} on random weights')
+
+    # the shipped default (config/perception.yaml, precision: auto)
+    from semantic_perception.network.model import resolve_precision
+    default = NetworkModel(build_caffe_chain(net), InputSpec.caffe(), None, '<bench>', 'caffe',
+                           precision='auto')
+    resolved = resolve_precision('auto')
+    bench.add(f'CNN forward 1x227x227, shipped default (auto -> {resolved})',
+              median(paired(lambda: default.forward(x1), lambda: None, repeat * 4)[0]) * 1e3,
+              'ms', target='<= 20', note='precision: auto in config/perception.yaml')
+    bench.add(f'CNN batched throughput, shipped default (auto -> {resolved})',
+              batch / time_call(lambda: default.forward(xb), repeat=max(2, repeat // 2)),
+              'images/s', target='>= 100')
+    bench.add(f'classify 640x480 frames end to end, shipped default (auto -> {resolved})',
+              batch / time_call(lambda: default.predict(frames, 'squeeze', batch),
+                                repeat=max(2, repeat // 2)), 'images/s', target='>= 100',
+              note='resize + normalise + network, batch 32')
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / 'places205.caffemodel'

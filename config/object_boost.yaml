@@ -66,7 +66,8 @@ classifier:
   mean: ''                # '' = the weights' convention; "B,G,R" (0-255) or a .binaryproto
   device: cpu             # cpu | cuda
   batch_size: 50          # crops per forward pass
-  precision: float32      # float32 (exact) | bfloat16 (much faster on CPUs with AMX/AVX-512-BF16)
+  precision: auto         # auto: bfloat16 where the CPU computes it natively (AMX /
+                          # AVX512-BF16), else float32 | float32 (exact) | bfloat16
 
 detections:
   top_k: 5                # classes reported per box, before and after boosting

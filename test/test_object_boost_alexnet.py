@@ -41,7 +41,8 @@ def caffe_weights(tmp_path_factory):
 
 
 def test_torchvision_alexnet_is_the_perception_network(torchvision_weights):
-    classifier = load_classifier(ClassifierSpec(torchvision_weights, batch_size=2))
+    classifier = load_classifier(ClassifierSpec(torchvision_weights, batch_size=2,
+                                                precision='float32'))
     assert isinstance(classifier, AlexNetClassifier)
     assert classifier.categories.names == imagenet_categories().names
     probs = classifier.predict(CROPS)
@@ -64,8 +65,16 @@ def test_caffenet_uses_the_imagenet_mean_and_bgr(caffe_weights):
     assert classifier.predict(CROPS).shape == (3, 1000)
 
 
+def test_default_precision_follows_the_cpu(torchvision_weights):
+    from semantic_perception.network.model import native_bfloat16
+    model = load_classifier(ClassifierSpec(torchvision_weights)).model
+    assert model.requested_precision == 'auto'
+    assert model.precision == ('bfloat16' if native_bfloat16() else 'float32')
+
+
 def test_bfloat16_is_close_to_float32(torchvision_weights):
-    exact = load_classifier(ClassifierSpec(torchvision_weights)).predict(CROPS)
+    exact = load_classifier(ClassifierSpec(torchvision_weights,
+                                           precision='float32')).predict(CROPS)
     fast = load_classifier(ClassifierSpec(torchvision_weights,
                                           precision='bfloat16')).predict(CROPS)
     assert np.abs(exact - fast).max() < 0.02

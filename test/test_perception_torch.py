@@ -190,3 +190,15 @@ def test_imagenet_alexnet_with_synset_words(tmp_path):
     crops = [np.full((40, 30, 3), v, np.uint8) for v in (0, 128, 255)]
     out = model.predict(crops, 'center_crop', batch_size=2)
     assert out.prob.shape == (3, 1000) and np.allclose(out.prob.sum(1), 1, atol=1e-5)
+
+
+def test_precision_auto_resolves_to_native_bfloat16_or_float32(monkeypatch):
+    from semantic_perception.network import model as model_module
+    monkeypatch.setattr(model_module, 'native_bfloat16', lambda: True)
+    assert model_module.resolve_precision('auto', 'cpu') == 'bfloat16'
+    assert model_module.resolve_precision('auto', 'cuda') == 'float32'
+    monkeypatch.setattr(model_module, 'native_bfloat16', lambda: False)
+    assert model_module.resolve_precision('auto', 'cpu') == 'float32'
+    assert model_module.resolve_precision('float32', 'cpu') == 'float32'
+    with pytest.raises(ValueError, match='precision must be one of'):
+        model_module.resolve_precision('float16')

@@ -29,7 +29,7 @@ from semantic_perception.categories import CategoryList, load_category_file, par
 IMAGENET_CLASSES = 1000
 FORMATS = ('auto', 'torchvision', 'caffe')
 DEVICES = ('cpu', 'cuda')
-PRECISIONS = ('float32', 'bfloat16')
+PRECISIONS = ('auto', 'float32', 'bfloat16')
 #: Per-channel BGR mean (0-255) of ILSVRC-2012 training images, the mean BVLC's CaffeNet
 #: subtracts (channel averages of Caffe's ``ilsvrc_2012_mean.npy``).
 IMAGENET_BGR_MEAN = (104.00698793, 116.66876762, 122.67891434)
@@ -149,8 +149,9 @@ class ClassifierSpec:
             BVLC per-channel BGR mean), ``'B,G,R'`` values (0-255), or a ``.binaryproto`` file.
         device: ``cpu`` or ``cuda``.
         batch_size: crops per forward pass.
-        precision: ``float32`` (exact) or ``bfloat16`` (several times faster on CPUs with
-            AMX / AVX-512-BF16; probabilities differ by about 1e-3).
+        precision: ``auto`` (bfloat16 on CPUs that compute it natively, else float32),
+            ``float32`` (exact) or ``bfloat16`` (several times faster on CPUs with AMX /
+            AVX-512-BF16; probabilities differ by about 1e-3).
     """
 
     weights: Path | None = None
@@ -160,7 +161,7 @@ class ClassifierSpec:
     mean: str = ''
     device: str = 'cpu'
     batch_size: int = 50
-    precision: str = 'float32'
+    precision: str = 'auto'
 
     def __post_init__(self):
         if self.format not in FORMATS:

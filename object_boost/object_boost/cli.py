@@ -100,7 +100,8 @@ def _add_classifier(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--device', choices=DEVICES, help='cpu or cuda')
     group.add_argument('--batch-size', type=int, help='crops per forward pass')
     group.add_argument('--precision', choices=PRECISIONS,
-                       help='float32 (exact) or bfloat16 (faster on AMX/AVX-512-BF16 CPUs)')
+                       help='auto (default: bfloat16 where the CPU computes it natively), '
+                       'float32 (exact) or bfloat16')
 
 
 def _classifier_spec(args: argparse.Namespace, base: ClassifierSpec) -> ClassifierSpec:

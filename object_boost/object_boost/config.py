@@ -140,7 +140,7 @@ def _classifier(node: ConfigNode | None, base: Path) -> ClassifierSpec:
             mean=mean,
             device=node.get_str('device', 'cpu', choices=DEVICES),
             batch_size=node.get_int('batch_size', 50, min=1, max=4096),
-            precision=node.get_str('precision', 'float32', choices=PRECISIONS))
+            precision=node.get_str('precision', 'auto', choices=PRECISIONS))
     except ValueError as exc:
         raise node.error(str(exc)) from None
 

@@ -93,6 +93,14 @@ def pose2d_from_position_quaternion(x: float, y: float, qx: float, qy: float, qz
                   yaw_from_quaternion(qx / norm, qy / norm, qz / norm, qw / norm))
 
 
+def planar_covariance(covariance) -> np.ndarray | None:
+    """The (3, 3) x, y, yaw block of a row-major 6×6 pose covariance (geometry_msgs layout:
+    x, y, z, roll, pitch, yaw); None when it is all zeros ("unknown" by convention)."""
+    cov = np.asarray(covariance, dtype=np.float64).reshape(6, 6)
+    planar = cov[np.ix_([0, 1, 5], [0, 1, 5])]
+    return planar if np.any(planar) else None
+
+
 def quaternion_from_yaw(theta: float) -> tuple[float, float, float, float]:
     """(x, y, z, w) of a rotation by ``theta`` [rad] about z."""
     return (0.0, 0.0, math.sin(theta / 2.0), math.cos(theta / 2.0))

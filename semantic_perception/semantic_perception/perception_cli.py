@@ -39,7 +39,7 @@ def _add_network_options(p: argparse.ArgumentParser) -> None:
     g.add_argument('--categories', help='category file (default: shipped Places205/365 list)')
     g.add_argument('--architecture', choices=('auto', 'caffe', 'torchvision_alexnet'))
     g.add_argument('--device', help='cpu, cuda or cuda:N')
-    g.add_argument('--precision', choices=('float32', 'bfloat16'))
+    g.add_argument('--precision', choices=('auto', 'float32', 'bfloat16'))
     g.add_argument('--threads', type=int, help='torch threads (0 = all cores)')
     g.add_argument('--batch-size', type=int, help='images per forward pass')
     g.add_argument('--mode', choices=('squeeze', 'center_crop', 'tiles'),

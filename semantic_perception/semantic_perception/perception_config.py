@@ -20,7 +20,7 @@ from semantic_perception.common.config import (
 # The choices of the network layer live here (this module does not import torch);
 # semantic_perception.network re-exports them.
 ARCHITECTURES = ('auto', 'caffe', 'torchvision_alexnet')
-PRECISIONS = ('float32', 'bfloat16')
+PRECISIONS = ('auto', 'float32', 'bfloat16')
 MODES = ('squeeze', 'center_crop', 'tiles')
 MEAN_MODES = ('channel', 'image')
 TRANSPORTS = ('raw', 'compressed')
@@ -37,7 +37,7 @@ class NetworkConfig:
     categories: str = ''
     vocabulary: str = 'auto'
     device: str = 'cpu'
-    precision: str = 'float32'
+    precision: str = 'auto'
     threads: int = 0
     batch_size: int = 32
 

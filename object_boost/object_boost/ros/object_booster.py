@@ -112,8 +112,9 @@ class ObjectBoosterNode(Node):
             Param('device', spec.device, 'cpu or cuda', choices=DEVICES, read_only=True),
             Param('batch_size', spec.batch_size, 'crops per forward pass', min=1, max=4096,
                   read_only=True),
-            Param('precision', spec.precision, 'float32 (exact) or bfloat16 (faster on CPUs '
-                  'with AMX / AVX-512-BF16)', choices=PRECISIONS, read_only=True),
+            Param('precision', spec.precision, 'auto (bfloat16 where the CPU computes it '
+                  'natively, else float32), float32 (exact) or bfloat16', choices=PRECISIONS,
+                  read_only=True),
             Param('max_boxes', config.proposals.max_boxes, 'proposals classified per image',
                   min=1, max=10000, read_only=True),
             Param('top_k', config.detections.top_k, 'classes published per box, before '

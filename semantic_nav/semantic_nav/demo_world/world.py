@@ -18,7 +18,6 @@ import datetime as dt
 import heapq
 import math
 import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,7 +30,7 @@ from semantic_nav.demo_world.laser import LaserConfig, cast, scan
 from semantic_nav.demo_world.place_classifier import ClassifierConfig, SimulatedPlaceClassifier
 from semantic_nav.geometry import Pose2D
 from semantic_nav.ground_truth import FloorPlanTruth, write_floor_plan, write_places, write_poses
-from semantic_perception.common.atomic import atomic_write_text
+from semantic_perception.common.atomic import atomic_directory, atomic_write_text
 from semantic_perception.common.config import ConfigNode, find_config, load_config_file
 from semantic_perception.common.labels import load_label_set
 from semantic_perception.common.progress import Progress
@@ -200,11 +199,19 @@ def _stamps(start_ns: int, rate_hz: float, duration: float, offset: float = 0.0)
 
 def generate(out_dir: str | os.PathLike, config: DemoWorldConfig | None = None,
              progress: bool | None = None) -> DemoWorld:
-    """Simulate the drive and write the bag and ground truth into ``out_dir`` (replaced)."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
+    """Simulate the drive and write the bag and ground truth into ``out_dir`` (replaced only
+    when everything is written)."""
     config = config or load_demo_world_config()
     out = Path(out_dir)
+    with atomic_directory(out) as tmp:
+        world = _generate_into(tmp, config, progress)
+    return dataclasses.replace(world, directory=out, bag=out / 'bag',
+                               ground_truth=out / 'ground_truth')
+
+
+def _generate_into(tmp: Path, config: DemoWorldConfig, progress: bool | None) -> DemoWorld:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
     labels = load_label_set(domain=config.domain)
     # independent streams, so changing e.g. the laser leaves the drive and classifier alike
     rng_drive, rng_laser, rng_classifier = np.random.default_rng(config.seed).spawn(3)
@@ -218,9 +225,6 @@ def generate(out_dir: str | os.PathLike, config: DemoWorldConfig | None = None,
         idx = np.clip(np.searchsorted(traj.times, times_s - 1e-9), 0, len(traj.times) - 1)
         return series[idx]
 
-    tmp = out.with_name(out.name + '.partial')
-    if tmp.exists():
-        shutil.rmtree(tmp)
     (tmp / 'ground_truth').mkdir(parents=True)
 
     odom_ns = _stamps(t0, config.odom_rate, traj.duration)
@@ -317,8 +321,5 @@ def generate(out_dir: str | os.PathLike, config: DemoWorldConfig | None = None,
         f'simulated_ml_accuracy: {ml_accuracy:.4f}\n'
         f'rooms: {len(plan.rooms)}\n'
         f'config_digest: {config_digest(config)}\n'))
-    if out.exists():
-        shutil.rmtree(out)
-    tmp.rename(out)
-    return DemoWorld(out, out / 'bag', out / 'ground_truth', len(cam_ns), len(scan_ns),
+    return DemoWorld(tmp, tmp / 'bag', tmp / 'ground_truth', len(cam_ns), len(scan_ns),
                      ml_accuracy, traj.length())

@@ -9,11 +9,11 @@ stamp) and ``/scan`` (sensor_msgs/LaserScan); ``/tf_static`` carries base_link -
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
 from semantic_nav import bag_messages as bm
 from semantic_nav.mapping.carmen import CarmenLog, read_carmen_log
+from semantic_perception.common.atomic import atomic_directory
 from semantic_perception.common.progress import Progress
 
 STORAGES = ('mcap', 'sqlite3')
@@ -29,38 +29,29 @@ def carmen_to_bag(log: str | os.PathLike | CarmenLog, out: str | os.PathLike,
         raise ValueError(f'storage must be one of {", ".join(STORAGES)}')
     carmen = log if isinstance(log, CarmenLog) else read_carmen_log(log, range_max=range_max)
     out = Path(out)
-    partial = out.with_name(out.name + '.partial')
-    if partial.exists():
-        shutil.rmtree(partial)
     plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
-    try:
-        with Writer(partial, version=8, storage_plugin=plugin) as writer, \
-                Progress(len(carmen.scans), 'carmen -> bag', enabled=progress) as bar:
-            ts = bm.typestore()
-            conns = {topic: writer.add_connection(topic, msgtype, typestore=ts) for topic, msgtype
-                     in (('/clock', 'rosgraph_msgs/msg/Clock'),
-                         ('/tf_static', 'tf2_msgs/msg/TFMessage'),
-                         ('/odom', 'nav_msgs/msg/Odometry'),
-                         ('/scan', 'sensor_msgs/msg/LaserScan'))}
-            if carmen.scans:
-                first = carmen.scans[0]
-                t0 = first.scan.stamp_ns
-                writer.write(conns['/tf_static'], t0, bm.serialize(bm.tf_message(
-                    [bm.transform(t0, 'base_link', 'laser', first.laser_mount)])))
-            for item in carmen.scans:
-                s = item.scan
-                t = s.stamp_ns
-                writer.write(conns['/clock'], t, bm.serialize(bm.clock(t)))
-                writer.write(conns['/odom'], t, bm.serialize(bm.odometry(
-                    t, item.robot_pose, 0.0, 0.0)))
-                writer.write(conns['/scan'], t, bm.serialize(bm.laser_scan(
-                    t, 'laser', s.ranges, s.angle_min, s.angle_increment, s.range_min,
-                    s.range_max)))
-                bar.update()
-    except BaseException:
-        shutil.rmtree(partial, ignore_errors=True)
-        raise
-    if out.exists():
-        shutil.rmtree(out)
-    partial.rename(out)
+    with atomic_directory(out, create=False) as partial, \
+            Writer(partial, version=8, storage_plugin=plugin) as writer, \
+            Progress(len(carmen.scans), 'carmen -> bag', enabled=progress) as bar:
+        ts = bm.typestore()
+        conns = {topic: writer.add_connection(topic, msgtype, typestore=ts) for topic, msgtype
+                 in (('/clock', 'rosgraph_msgs/msg/Clock'),
+                     ('/tf_static', 'tf2_msgs/msg/TFMessage'),
+                     ('/odom', 'nav_msgs/msg/Odometry'),
+                     ('/scan', 'sensor_msgs/msg/LaserScan'))}
+        if carmen.scans:
+            first = carmen.scans[0]
+            t0 = first.scan.stamp_ns
+            writer.write(conns['/tf_static'], t0, bm.serialize(bm.tf_message(
+                [bm.transform(t0, 'base_link', 'laser', first.laser_mount)])))
+        for item in carmen.scans:
+            s = item.scan
+            t = s.stamp_ns
+            writer.write(conns['/clock'], t, bm.serialize(bm.clock(t)))
+            writer.write(conns['/odom'], t, bm.serialize(bm.odometry(
+                t, item.robot_pose, 0.0, 0.0)))
+            writer.write(conns['/scan'], t, bm.serialize(bm.laser_scan(
+                t, 'laser', s.ranges, s.angle_min, s.angle_increment, s.range_min,
+                s.range_max)))
+            bar.update()
     return out, len(carmen.scans)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from semantic_nav.geometry import Pose2D, pose2d_from_position_quaternion
+from semantic_nav.geometry import Pose2D, planar_covariance, pose2d_from_position_quaternion
 from semantic_nav.mapping.scan import LaserScan2D, ScanError, scan_from_fields
 from semantic_perception.common.posterior import (
     PlacePosterior,
@@ -63,9 +63,7 @@ def localizer_pose(msg) -> tuple[int, Pose2D, np.ndarray | None]:
     """(stamp_ns, pose in the map frame, (3, 3) covariance over x, y, yaw or None)."""
     if msg.__msgtype__.endswith('PoseStamped'):
         return stamp_ns(msg.header), _pose(msg.pose), None
-    cov = np.asarray(msg.pose.covariance, dtype=np.float64).reshape(6, 6)
-    planar = cov[np.ix_([0, 1, 5], [0, 1, 5])]
-    return stamp_ns(msg.header), _pose(msg.pose.pose), planar if np.any(planar) else None
+    return stamp_ns(msg.header), _pose(msg.pose.pose), planar_covariance(msg.pose.covariance)
 
 
 def posterior(msg) -> PlacePosterior:

@@ -12,7 +12,6 @@ outputs that look complete. Nothing in the outputs depends on the wall clock.
 from __future__ import annotations
 
 import datetime as dt
-import shutil
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +33,7 @@ from semantic_nav.replay.evaluation import (
     map_area_accuracy,
 )
 from semantic_nav.replay.laser_odometry import LaserOdometry, LaserOdometryStats
+from semantic_perception.common.atomic import atomic_directory
 from semantic_perception.common.labels import LabelSet, load_label_set
 from semantic_perception.common.posterior import PlacePosterior, PosteriorError
 from semantic_perception.common.progress import Progress
@@ -181,10 +181,8 @@ def replay(bag: str | Path, out: str | Path, config: ReplayConfig,
     bag, out = Path(bag), Path(out)
     labels = load_label_set(domain=config.domain or None)
     mapping_config = load_mapping_config(config.resolve(config.mapping_config))
-    partial = out.with_name(out.name + '.partial')
-    if partial.exists():
-        shutil.rmtree(partial)
-    try:
+    # everything is written into OUT.partial and renamed to OUT only when complete
+    with atomic_directory(out) as partial:
         with BagSource(bag, config.topics) as source:
             found = source.require(('scan',))
             posterior_source, odometry_source = _choose_sources(
@@ -202,15 +200,7 @@ def replay(bag: str | Path, out: str | Path, config: ReplayConfig,
                 result.notes.append(f'{found["scan"].topic} is a MultiEchoLaserScan: the '
                                     'first echo of each beam is used')
             _run(source, found, config, labels, mapping_config, result, progress)
-        partial.mkdir(parents=True, exist_ok=True)
         write_outputs(result, config, partial)
-    except BaseException:
-        # never leave half-written outputs behind (out itself is untouched until now)
-        shutil.rmtree(partial, ignore_errors=True)
-        raise
-    if out.exists():
-        shutil.rmtree(out)
-    partial.rename(out)
     result.out = out
     return result
 

@@ -17,7 +17,7 @@ from sensor_msgs.msg import LaserScan
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from semantic_nav.geometry import Pose2D
+from semantic_nav.geometry import Pose2D, planar_covariance
 from semantic_nav.mapping.scan import LaserScan2D, ScanError, scan_from_fields
 from semantic_nav.ros.conversions import MessageError, pose2d_from_msg
 from semantic_nav.semantic_map import UNKNOWN, SemanticMap
@@ -45,10 +45,8 @@ def odometry_from_msg(msg: Odometry) -> tuple[int, Pose2D]:
 def pose_with_covariance_from_msg(msg: PoseWithCovarianceStamped
                                   ) -> tuple[int, Pose2D, np.ndarray | None]:
     """(stamp_ns, pose, (3, 3) covariance over x, y, yaw or None if it is all zeros)."""
-    cov = np.asarray(msg.pose.covariance, dtype=np.float64).reshape(6, 6)
-    planar = cov[np.ix_([0, 1, 5], [0, 1, 5])]
     return (stamp_to_ns(msg.header.stamp), pose2d_from_msg(msg.pose.pose),
-            None if not np.any(planar) else planar)
+            planar_covariance(msg.pose.covariance))
 
 
 def labels_marker_array(smap: SemanticMap, namespace: str = 'semantic_labels',

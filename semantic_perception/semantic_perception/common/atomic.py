@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -72,3 +73,31 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """Replace ``path`` atomically with UTF-8 ``text`` (newlines written as given)."""
     with atomic_write(path, 'w') as handle:
         handle.write(text)
+
+
+@contextlib.contextmanager
+def atomic_directory(path: str | os.PathLike, create: bool = True) -> Iterator[Path]:
+    """Build a directory that replaces ``path`` only when the block ends cleanly.
+
+    Yields ``<path>.partial`` (removed first if a crashed run left one; created unless
+    ``create`` is False, for writers that insist on creating their directory). If the block
+    raises, the partial directory is removed and ``path`` is left as it was; otherwise the old
+    ``path`` is removed and the partial one renamed to it. Nothing half-written ever sits at
+    ``path``.
+    """
+    path = Path(path)
+    partial = path.with_name(path.name + '.partial')
+    if partial.exists():
+        shutil.rmtree(partial)
+    if create:
+        partial.mkdir(parents=True)
+    else:
+        partial.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        yield partial
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
+    if path.exists():
+        shutil.rmtree(path)
+    partial.rename(path)

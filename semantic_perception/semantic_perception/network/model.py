@@ -57,14 +57,38 @@ class Prediction:
     features: np.ndarray
 
 
+def native_bfloat16() -> bool:
+    """True when this CPU computes bfloat16 natively (AMX-BF16 or AVX512-BF16): there oneDNN
+    runs bfloat16 convolutions several times faster than float32. Without those instructions
+    bfloat16 is emulated and no faster, so ``auto`` stays with float32."""
+    try:
+        with open('/proc/cpuinfo', encoding='ascii', errors='replace') as handle:
+            flags = next((line for line in handle if line.startswith('flags')), '')
+    except OSError:
+        return False
+    words = set(flags.split())
+    return bool(words & {'amx_bf16', 'avx512_bf16'}) and \
+        bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
+def resolve_precision(precision: str, device: str = 'cpu') -> str:
+    """``float32`` or ``bfloat16``: ``auto`` is bfloat16 on a CPU with native bfloat16, else
+    float32 (also on CUDA, where float32 is fast enough for AlexNet)."""
+    if precision not in PRECISIONS:
+        raise ValueError(f'precision must be one of {", ".join(PRECISIONS)}')
+    if precision != 'auto':
+        return precision
+    return 'bfloat16' if str(device) == 'cpu' and native_bfloat16() else 'float32'
+
+
 class NetworkModel:
     """A classification network ready for inference (see module docstring)."""
 
     def __init__(self, network: nn.Module, spec: InputSpec, categories: CategoryList | None,
                  source: str, file_format: str, device: str = 'cpu',
                  precision: str = 'float32', vocabulary: str | None = None):
-        if precision not in PRECISIONS:
-            raise ValueError(f'precision must be one of {", ".join(PRECISIONS)}')
+        self.requested_precision = precision
+        precision = resolve_precision(precision, device)
         self.device = torch.device(device)
         self.dtype = torch.bfloat16 if precision == 'bfloat16' else torch.float32
         self.precision = precision
@@ -228,8 +252,9 @@ def load_network(weights: str | os.PathLike, *, prototxt: str | os.PathLike | No
             ``categories_places365.txt``, ``synset_words.txt``, one name per line). Default:
             the shipped Places205/365 list when the class count is 205/365, else none.
         input_size: (H, W); default from the prototxt (Caffe, 227) or 224 (torchvision).
-        device: ``cpu``, ``cuda`` or ``cuda:N``.  precision: ``float32`` (exact) or
-            ``bfloat16`` (faster on CPUs with AMX/AVX-512-BF16; outputs differ slightly).
+        device: ``cpu``, ``cuda`` or ``cuda:N``.  precision: ``float32`` (exact),
+            ``bfloat16`` (faster on CPUs with AMX/AVX-512-BF16; outputs differ slightly) or
+            ``auto`` (bfloat16 where the CPU computes it natively, else float32).
         threads: torch intra-op threads (process-wide); None leaves torch's default.
         vocabulary: ``auto`` detects ``places205``/``places365`` from the category names.
         feature_blob: Caffe blob used as the feature (default ``fc7``).

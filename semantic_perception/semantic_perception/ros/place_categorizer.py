@@ -74,8 +74,8 @@ def _params(cfg: PerceptionConfig) -> list[Param]:
         Param('vocabulary', n.vocabulary, 'Category vocabulary of places.yaml (auto: detect '
               'places205/places365)', **ro),
         Param('device', n.device, 'Torch device: cpu, cuda or cuda:N', **ro),
-        Param('precision', n.precision, 'float32 (exact) or bfloat16 (faster on AMX CPUs)',
-              choices=PRECISIONS, **ro),
+        Param('precision', n.precision, 'auto (bfloat16 where the CPU computes it natively, '
+              'else float32), float32 (exact) or bfloat16', choices=PRECISIONS, **ro),
         Param('threads', n.threads, 'Torch threads (0: all cores)', min=0, max=1024, **ro),
         Param('preprocessing_mode', cfg.mode, 'squeeze (the paper), center_crop, or tiles '
               '(average over square crops of wide/tall images)', choices=MODES, **ro),
