@@ -70,3 +70,15 @@ def test_ros1_bag_with_multi_echo_scans_and_no_odometry(tmp_path):
     moved = Pose2D(*poses[0]).between(Pose2D(*poses[-1]))
     assert np.hypot(moved.x - direct.pose[0], moved.y - direct.pose[1]) < 0.2
     assert abs(moved.theta - direct.pose[2]) < 0.1
+
+
+def test_sqlite3_rosbag2_replays_too(tmp_path):
+    """carmen-to-bag --storage sqlite3: the other rosbag2 storage plugin reads the same."""
+    from semantic_nav.cli import main
+    bag = tmp_path / 'csail_sqlite'
+    assert main(['carmen-to-bag', str(DATA / 'carmen' / 'csail-corrected.log.gz'), str(bag),
+                 '--storage', 'sqlite3']) == 0
+    assert list(bag.glob('*.db3'))
+    result = replay(bag, tmp_path / 'out', load_replay_config())
+    assert result.messages['scan'] == 406 and result.messages['odom'] == 406
+    assert np.count_nonzero(result.mapper.snapshot().occupancy_state() == 100) > 5000
