@@ -310,7 +310,7 @@ def _generate_into(tmp: Path, config: DemoWorldConfig, progress: bool | None) ->
     ml_accuracy = ml_correct / max(len(cam_ns), 1)
     atomic_write_text(tmp / 'world.yaml', (
         '# semantic_nav demo world: a SIMULATED office floor and place classifier\n'
-        f'config: {config.source}\n'
+        f'config: {Path(config.source).name}\n'
         f'seed: {config.seed}\n'
         f'duration_s: {traj.duration:.3f}\n'
         f'start_time: "{config.start_time.isoformat()}"\n'

@@ -159,6 +159,19 @@ def _odom_pose(p: Pose2D) -> np.ndarray:
     return np.array([p.x, p.y, p.theta])
 
 
+def _config_provenance(source: str) -> dict:
+    """The config file's name and content hash: provenance that does not depend on where the
+    checkout lives (so identical runs save identical files on any machine)."""
+    import hashlib
+
+    path = Path(source)
+    try:
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    except OSError:
+        return {'config': source}
+    return {'config': path.name, 'config_sha256': digest}
+
+
 class SemanticMapper:
     """See the module docstring. ``labels`` fixes the classes (their order is the layer order
     and posteriors are aligned to it)."""
@@ -174,6 +187,7 @@ class SemanticMapper:
         self.stats = MapperStats()
         self.loop_closures: list[LoopClosureEvent] = []
         self._prior = np.asarray(self.labels.prior, dtype=np.float64)
+        self._provenance = _config_provenance(config.source)
         self._reset(map_from_odom=None)
 
     # -- state -------------------------------------------------------------------------------
@@ -851,7 +865,7 @@ class SemanticMapper:
         meta = {'keyframes': self.num_keyframes, 'loop_closures': len(self.loop_closures),
                 'scans_integrated': self.stats.accepted['scan_integrated'],
                 'posteriors_integrated': self.stats.accepted['posterior_integrated'],
-                'config': self.config.source}
+                **self._provenance}
         return self.grid.snapshot(self._stamp_ns, meta)
 
     @property
