@@ -170,3 +170,44 @@ def test_out_of_order_and_malformed_messages_are_counted(world, tmp_path):
                or 'order' in k) >= scans // 10 - 1
     assert (tmp_path / 'out' / 'report.md').is_file()
     assert result.accuracy is None  # ground truth switched off
+
+
+def test_image_bags_go_through_the_places_cnn(world, tmp_path):
+    """A bag with camera images and Places CNN weights: the replay runs perception itself
+    (a small random network in the real .caffemodel format; its labels mean nothing)."""
+    from perception_fixtures import small_caffenet
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from semantic_nav.bag_messages import header, serialize, typestore
+    from semantic_perception.network.caffe_io import write_caffemodel
+
+    weights = tmp_path / 'places205.caffemodel'
+    write_caffemodel(small_caffenet(205, seed=3), weights)
+    ts = typestore()
+    image_type = ts.types['sensor_msgs/msg/Image']
+    rng = np.random.default_rng(0)
+    bag = tmp_path / 'with_images'
+    images = 0
+    with AnyReader([world.bag], default_typestore=ts) as reader, \
+            Writer(bag, version=8, storage_plugin=StoragePlugin.MCAP) as writer:
+        keep = [c for c in reader.connections if c.topic in ('/scan', '/odom')]
+        conns = {c.topic: writer.add_connection(c.topic, c.msgtype, typestore=ts) for c in keep}
+        cam = writer.add_connection('/camera/image_raw', 'sensor_msgs/msg/Image', typestore=ts)
+        for conn, t, raw in reader.messages(connections=keep):
+            writer.write(conns[conn.topic], t, raw)
+            if conn.topic == '/scan' and t < reader.start_time + 20 * 10**9 and \
+                    (t - reader.start_time) % (4 * 10**8) < 10**8:
+                pixels = rng.integers(0, 256, (48, 64, 3), dtype=np.uint8)
+                msg = image_type(header=header(t, 'camera'), height=48, width=64,
+                                 encoding='rgb8', is_bigendian=0, step=64 * 3,
+                                 data=pixels.reshape(-1))
+                writer.write(cam, t, serialize(msg))
+                images += 1
+    config = _config(topics={'scan': '/scan', 'odom': '/odom', 'image': '/camera/image_raw'},
+                     weights=str(weights), ground_truth='')
+    result = replay(bag, tmp_path / 'out', config)
+    assert result.posterior_source == 'perception'
+    assert result.messages['image'] == images > 10
+    assert len(result.frames) == images and all(f.ml is not None for f in result.frames)
+    assert (tmp_path / 'out' / 'timeline.png').is_file()
