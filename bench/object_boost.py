@@ -144,7 +144,10 @@ def main() -> int:
                           'ms', note='random weights, real loader and preprocessing')
                 bench.add(f'frame, {name} {label}: proposals + 100 crops + CNN + boost',
                           time_call(lambda b=booster: b.detect(image, place='kitchen'),
-                                    repeat=reps) * 1e3, 'ms', '<= 500')
+                                    repeat=reps) * 1e3, 'ms',
+                          '<= 500' if precision == 'auto' else '',
+                          note='the shipped default' if precision == 'auto' else
+                          'exact float32 (the 500 ms target is for the default)')
     print(f'(timed at {time.strftime("%Y-%m-%d %H:%M")}; the machine may be shared)')
     return bench.report()
 
