@@ -8,7 +8,9 @@ see docs/perception.md):
   * batched offline throughput: network only, and end to end from 640x480 RGB frames
     (resize + normalise + network) [images/s];
   * torchvision-layout AlexNet (alexnet_places365.pth.tar) single 224x224 [ms];
-  * optional bfloat16 precision (not exact; informational);
+  * bfloat16 precision (not exact), and the shipped default (``precision: auto``: bfloat16 on
+    CPUs that compute it natively, else float32), which carries the issue's targets for the
+    single-image forward, batched throughput and end-to-end classification;
   * one-vs-all forest inference per classifier and frame [ms]; training one class from 80
     positive and 26,000 negative synthetic 4096-d fc7 vectors [s] with its held-out AUC, and
     scikit-learn's plain RandomForestClassifier on the same data as the baseline;
