@@ -17,7 +17,7 @@ network:
   vocabulary: auto            # auto | places205 | places365 | another key of places.yaml
   device: cpu                 # cpu | cuda | cuda:N
   precision: auto             # auto: bfloat16 on CPUs that compute it natively (AMX /
-                              # AVX512-BF16; probabilities within ~0.004 of float32), else
+                              # AVX512-BF16; probabilities within ~0.005 of float32), else
                               # float32 | float32 (exact) | bfloat16
   threads: 0                  # torch intra-op threads; 0 = all cores available
   batch_size: 32              # images per forward pass for offline classification

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from object_boost.classifier import ClassifierSpec, ClassifierUnavailable
+from object_boost.classifier import ClassifierError, ClassifierSpec
 from object_boost.config import load_object_boost_config
 from object_boost.priors import build_place_priors, load_prior_table
 from semantic_perception.common.config import ConfigError
@@ -81,10 +81,15 @@ def test_relative_paths_are_relative_to_the_config_file(tmp_path):
     assert config.classifier.mean == str(tmp_path / 'm' / 'mean.binaryproto')
 
 
-def test_classifier_spec_guesses_the_format():
+def test_classifier_spec_guesses_the_format(tmp_path):
+    """By extension, else by content, as the perception loader does."""
     assert ClassifierSpec(Path('alexnet-owt-7be5be79.pth')).resolved_format() == 'torchvision'
     assert ClassifierSpec(Path('bvlc_reference_caffenet.caffemodel')).resolved_format() == \
         'caffe'
-    with pytest.raises(ClassifierUnavailable, match='cannot tell the format'):
-        ClassifierSpec(Path('weights.bin')).resolved_format()
+    assert ClassifierSpec(Path('alexnet.pth.tar')).resolved_format() == 'torchvision'
+    zipped = tmp_path / 'weights.bin'
+    zipped.write_bytes(b'PK\x03\x04 a torch zip checkpoint')
+    assert ClassifierSpec(zipped).resolved_format() == 'torchvision'
+    with pytest.raises(ClassifierError, match='weights.bin: cannot read'):
+        ClassifierSpec(tmp_path / 'missing' / 'weights.bin').resolved_format()
     assert ClassifierSpec(Path('x.bin'), format='caffe').resolved_format() == 'caffe'

@@ -98,3 +98,14 @@ def test_candidate_grid_and_nms():
     b = np.array([[0, 0, 10, 10], [1, 0, 11, 10], [20, 20, 30, 30]], float)
     assert non_max_suppression(b, np.array([0.9, 0.8, 0.7]), 0.5, 10).tolist() == [0, 2]
     assert non_max_suppression(b, np.array([0.9, 0.8, 0.7]), 0.5, 1).tolist() == [0]
+
+
+def test_tiny_images_give_no_sub_pixel_boxes():
+    from object_boost.proposals import MIN_BOX_PX, propose
+    tiny = np.zeros((2, 2, 3), np.uint8)
+    tiny[0, 0] = 255
+    found = propose(tiny)
+    assert len(found.boxes) == 0 or (
+        np.all(found.boxes[:, 2] - found.boxes[:, 0] >= MIN_BOX_PX)
+        and np.all(found.boxes[:, 3] - found.boxes[:, 1] >= MIN_BOX_PX))
+    assert len(found.boxes) == 0  # a 2x2 image cannot hold a 4-px box

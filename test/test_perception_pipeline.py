@@ -166,7 +166,7 @@ def test_classify_folders_to_csv(world, capsys, tmp_path):
     assert "'garage' is ignored" in err and '21 frames (1 unusable)' in err
     from semantic_perception.forests import load_features
     feats, source = load_features(tmp_path / 'f.npz')
-    assert feats.shape == (20, 32) and source.endswith(':fc7:32')
+    assert feats.shape == (20, 32) and source.split(':')[2:4] == ['fc7', '32']
 
 
 def test_classify_errors_are_clear(world, capsys, tmp_path):

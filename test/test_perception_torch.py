@@ -202,3 +202,17 @@ def test_precision_auto_resolves_to_native_bfloat16_or_float32(monkeypatch):
     assert model_module.resolve_precision('float32', 'cpu') == 'float32'
     with pytest.raises(ValueError, match='precision must be one of'):
         model_module.resolve_precision('float16')
+
+
+def test_native_bfloat16_reads_the_cpu_flags(tmp_path):
+    from semantic_perception.network.model import native_bfloat16
+    amx = tmp_path / 'amx'
+    amx.write_text('processor : 0\nflags : fpu avx512f amx_bf16 amx_tile\n')
+    old = tmp_path / 'old'
+    old.write_text('processor : 0\nflags : fpu sse4_2 avx2\n')
+    arm = tmp_path / 'arm'
+    arm.write_text('processor : 0\nFeatures : fp asimd bf16\n')
+    assert native_bfloat16(str(old)) is False
+    assert native_bfloat16(str(arm)) is False         # no x86 flags line: float32
+    assert native_bfloat16(str(tmp_path / 'missing')) is False
+    assert native_bfloat16(str(amx)) is bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())

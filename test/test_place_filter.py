@@ -40,11 +40,28 @@ def test_position_is_the_likelihood_when_effort_is_empty_and_order_is_aligned():
 def test_stamps_going_back_reset_and_wrong_labels_are_refused():
     filt = LikelihoodFilter(LABELS)
     for i in range(10):
-        filt.step(frame(100 + i, 'office'))
-    filt.step(frame(5, 'office'))
+        filt.step(frame((100 + i) * 10**9, 'office'))
+    with pytest.raises(PosteriorError, match='out of order'):
+        filt.step(frame(109 * 10**9 - 10**8, 'office'))      # 0.1 s back: reordered, dropped
+    assert filt.resets == 0 and filt.filter.frames == 10
+    filt.step(frame(5 * 10**9, 'office'))                     # far back: a restarted bag
     assert filt.resets == 1 and filt.filter.frames == 1
     with pytest.raises(PosteriorError, match='labels differ'):
-        filt.step(PlacePosterior(200, 'cam', ('a', 'b'), [0.5, 0.5]))
+        filt.step(PlacePosterior(200 * 10**9, 'cam', ('a', 'b'), [0.5, 0.5]))
+
+
+def test_likelihood_messages_are_read_up_to_scale():
+    from semantic_perception.common.posterior import likelihood_from_joint_state
+    names = LABELS.names
+    post = likelihood_from_joint_state(1, 'cam', names, [], [], [2.0, 6.0, 0.0, 1.0, 1.0])
+    np.testing.assert_allclose(post.likelihood, [0.2, 0.6, 0.0, 0.1, 0.1])
+    from_position = likelihood_from_joint_state(1, 'cam', names, [1, 1, 1, 1, 4], [], [])
+    assert from_position.ml_label == names[4]
+    for values, problem in [([1, 1], 'names but 2 values'), ([0, 0, 0, 0, 0], 'zero for every'),
+                            ([1, -1, 1, 1, 1], 'non-negative'),
+                            ([1, float('nan'), 1, 1, 1], 'finite')]:
+        with pytest.raises(PosteriorError, match=problem):
+            likelihood_from_joint_state(1, 'cam', names, [], [], values)
 
 
 @pytest.mark.ros

@@ -24,12 +24,12 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from semantic_perception.categories import CategoryList, load_category_file, parse_category_text
+from semantic_perception.perception_config import PRECISIONS
 
 #: The class axis of every object prior: ILSVRC-2012, as AlexNet / CaffeNet order it.
 IMAGENET_CLASSES = 1000
 FORMATS = ('auto', 'torchvision', 'caffe')
 DEVICES = ('cpu', 'cuda')
-PRECISIONS = ('auto', 'float32', 'bfloat16')
 #: Per-channel BGR mean (0-255) of ILSVRC-2012 training images, the mean BVLC's CaffeNet
 #: subtracts (channel averages of Caffe's ``ilsvrc_2012_mean.npy``).
 IMAGENET_BGR_MEAN = (104.00698793, 116.66876762, 122.67891434)
@@ -151,7 +151,7 @@ class ClassifierSpec:
         batch_size: crops per forward pass.
         precision: ``auto`` (bfloat16 on CPUs that compute it natively, else float32),
             ``float32`` (exact) or ``bfloat16`` (several times faster on CPUs with AMX /
-            AVX-512-BF16; probabilities differ by about 1e-3).
+            AVX-512-BF16; probabilities differ by up to ~0.005 on random weights).
     """
 
     weights: Path | None = None
@@ -181,17 +181,18 @@ class ClassifierSpec:
                              f'got {self.mean!r}')
 
     def resolved_format(self) -> str:
-        """``torchvision`` or ``caffe``: ``format``, or guessed from the weights' suffix."""
+        """``torchvision`` or ``caffe``: ``format``, or what the perception loader makes of the
+        file (extension, else content)."""
         if self.format != 'auto':
             return self.format
-        name = self.weights.name if self.weights is not None else ''
-        if name.endswith('.caffemodel'):
-            return 'caffe'
-        if name.endswith(('.pth', '.pt', '.pth.tar')):
-            return 'torchvision'
-        raise ClassifierUnavailable(
-            f'cannot tell the format of {self.weights} from its name; set format to '
-            'torchvision (alexnet-owt-*.pth) or caffe (.caffemodel)')
+        from semantic_perception.network.errors import ModelFileError
+        from semantic_perception.network.model import guess_format
+
+        try:
+            kind = guess_format(Path(self.weights))
+        except ModelFileError as exc:
+            raise ClassifierError(str(exc)) from exc
+        return 'caffe' if kind == 'caffe' else 'torchvision'
 
 
 NO_WEIGHTS_MESSAGE = (
@@ -211,6 +212,9 @@ def load_classifier(spec: ClassifierSpec) -> ObjectClassifier:
     if not spec.weights.is_file():
         raise ClassifierError(f'{spec.weights}: weights file not found')
     fmt = spec.resolved_format()
+    if fmt == 'torchvision' and spec.mean:
+        raise ClassifierError(f'{spec.weights}: a mean ({spec.mean!r}) applies to Caffe weights '
+                              'only; torchvision checkpoints use the ImageNet mean/std')
     if fmt == 'caffe' and spec.prototxt is not None and not spec.prototxt.is_file():
         raise ClassifierError(f'{spec.prototxt}: prototxt file not found')
     if spec.mean.endswith('.binaryproto') and not Path(spec.mean).is_file():

@@ -86,14 +86,14 @@ def find_crops(root: str | os.PathLike, categories: CategoryList,
 
 
 def read_image(path: str | os.PathLike) -> np.ndarray:
-    """An image file as RGB uint8 (H, W, 3); DatasetError if unreadable or empty."""
-    import cv2
+    """An image file as RGB uint8 (H, W, 3) (the perception package's reader: 16-bit and
+    alpha images too); DatasetError if unreadable or empty."""
+    from semantic_perception.images import ImageError, read_image_file
 
-    data = np.fromfile(str(path), dtype=np.uint8)
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR) if data.size else None
-    if image is None or image.size == 0:
-        raise DatasetError(f'{path}: not a readable image')
-    return np.ascontiguousarray(image[:, :, ::-1])
+    try:
+        return read_image_file(path)
+    except ImageError as exc:
+        raise DatasetError(str(exc)) from exc
 
 
 def save_scores(path: str | os.PathLike, files: Sequence[str], probabilities: np.ndarray,

@@ -441,6 +441,10 @@ def non_max_suppression(boxes: np.ndarray, scores: np.ndarray, iou: float,
 
 # -- all together -----------------------------------------------------------------------------
 
+#: Smallest proposal side [px of the original image]: smaller boxes are dropped.
+MIN_BOX_PX = 4.0
+
+
 def propose(image: np.ndarray, settings: ProposalSettings | None = None) -> Proposals:
     """Object proposals for an RGB (or grey) uint8 image; at most ``settings.max_boxes``.
 
@@ -474,4 +478,7 @@ def propose(image: np.ndarray, settings: ProposalSettings | None = None) -> Prop
         return empty
     out = boxes[keep].astype(np.float64) / np.array([work_w / width, work_h / height] * 2)
     out = np.clip(out, 0, [width, height, width, height])
-    return Proposals(out, scores[keep])
+    # on images smaller than the working size a box can shrink below a pixel: such a box
+    # holds nothing to classify
+    big = ((out[:, 2] - out[:, 0]) >= MIN_BOX_PX) & ((out[:, 3] - out[:, 1]) >= MIN_BOX_PX)
+    return Proposals(out[big], scores[keep][big])

@@ -350,6 +350,11 @@ def load_forest(path: str | os.PathLike) -> OneVsAllForest:
     if set(data) != expected:
         raise ForestError(f'{path}: not a one-vs-all forest file (members '
                           f'{sorted(data)}, expected {sorted(expected)})')
+    for key, kind in (('format', 'U'), ('version', 'i'), ('name', 'U'), ('feature_dim', 'i'),
+                      ('metadata', 'U')):
+        if data[key].ndim != 0 or data[key].dtype.kind != kind:
+            raise ForestError(f'{path}: {key} must be a scalar of kind {kind!r}, got '
+                              f'{data[key].dtype} {data[key].shape}')
     if str(data['format']) != FORMAT:
         raise ForestError(f'{path}: format {str(data["format"])!r} is not {FORMAT!r}')
     if int(data['version']) != VERSION:

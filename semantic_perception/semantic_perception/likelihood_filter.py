@@ -21,9 +21,11 @@ from semantic_perception.common.posterior import PlacePosterior, PosteriorError
 class LikelihoodFilter:
     """Forward filter over ``labels`` fed by per-frame likelihoods (see module docstring)."""
 
-    def __init__(self, labels: LabelSet, stay_probability: float = 0.95):
+    def __init__(self, labels: LabelSet, stay_probability: float = 0.95,
+                 reset_on_time_jump_s: float = 1.0):
         self.labels = labels
         self.filter = PlaceFilter(labels.prior, stay_probability, labels=labels.names)
+        self.reset_jump_ns = int(reset_on_time_jump_s * 1e9)
         self.last_stamp_ns: int | None = None
         self.resets = 0
 
@@ -34,11 +36,17 @@ class LikelihoodFilter:
     def step(self, frame: PlacePosterior) -> PlacePosterior:
         """Filter one frame; returns the posterior with this frame's likelihood attached.
 
-        A frame older than the previous one (a bag restarted, a clock jump) resets the filter
-        first. Raises PosteriorError for a label set that differs from ``labels``.
+        A frame more than ``reset_on_time_jump_s`` older than the previous one (a bag
+        restarted, a clock jump) resets the filter first; a slightly older one (reordered in
+        transit) is refused, since the filter cannot go back in time. Raises PosteriorError for
+        that and for a label set that differs from ``labels``.
         """
         frame = frame.aligned_to(self.labels.names)
         if self.last_stamp_ns is not None and frame.stamp_ns < self.last_stamp_ns:
+            behind = self.last_stamp_ns - frame.stamp_ns
+            if behind <= self.reset_jump_ns:
+                raise PosteriorError(f'frame {behind / 1e6:.1f} ms older than the last one '
+                                     '(out of order): dropped')
             self.reset()
             self.resets += 1
         likelihood = frame.likelihood if frame.likelihood is not None else frame.probabilities

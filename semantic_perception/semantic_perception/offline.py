@@ -106,9 +106,10 @@ def csv_text(results: Iterable[FrameResult]) -> str:
 
 
 def feature_source(model: NetworkModel) -> str:
-    """Identifies the features a forest is trained on: file, layer and size."""
+    """Identifies the features a forest is trained on: file, layer, size and precision (fc7
+    in bfloat16 differs slightly from float32, so a mismatch is worth a warning)."""
     return f'{model.file_format}:{Path(model.source).name}:{model.feature_name}:' \
-        f'{model.feature_dim}'
+        f'{model.feature_dim}:{model.precision}'
 
 
 def extract_features(model: NetworkModel, paths: Sequence[str | os.PathLike], mode: str,

@@ -7,9 +7,9 @@ docs/interfaces.md); publishes ``detections`` (sensor_msgs/PointCloud2 used as a
 labels drawn). Parameters are declared with descriptors; their defaults come from
 ``config/object_boost.yaml``.
 
-The classifier comes from :func:`object_boost.classifier.load_classifier`: without configured
-weights (or, until the perception package's AlexNet loaders are wired in, at all) the node
-refuses to start with a message saying why. Tests inject a classifier through the constructor.
+The classifier comes from :func:`object_boost.classifier.load_classifier` (the perception
+package's AlexNet loaders): without configured weights the node refuses to start with a message
+saying why. Tests inject a classifier through the constructor.
 """
 
 from __future__ import annotations
@@ -194,17 +194,23 @@ class ObjectBoosterNode(Node):
     def _on_image(self, msg: Image) -> None:
         start = time.perf_counter()
         try:
-            rgb = rgb8_from_msg(msg)
             stamp_ns = stamp_to_ns(msg.header.stamp)
+            if stamp_ns < 0:
+                raise ImageError(f'negative image stamp ({msg.header.stamp.sec} s)')
+            rgb = rgb8_from_msg(msg)
             posterior = self._current_posterior(stamp_ns)
             result = self._booster.detect(rgb, posterior=posterior, mode=self._mode)
+            self._detections_pub.publish(detections_to_msg(result, self._top_k, msg.header))
+            if self._annotated_boxes > 0:
+                drawn = annotate(rgb, result, self._annotated_boxes)
+                self._image_pub.publish(image_to_msg(drawn, 'rgb8', stamp_ns,
+                                                     msg.header.frame_id))
         except tuple(t for t, _ in _REJECTIONS) as exc:
             self._reject(exc)
             return
-        self._detections_pub.publish(detections_to_msg(result, self._top_k, msg.header))
-        if self._annotated_boxes > 0:
-            drawn = annotate(rgb, result, self._annotated_boxes)
-            self._image_pub.publish(image_to_msg(drawn, 'rgb8', stamp_ns, msg.header.frame_id))
+        except Exception as exc:  # torch, OpenCV, memory: never stop the node for one image
+            self.health.unexpected('image', exc)
+            return
         self.health.ok('images')
         if not result.boosted:
             self.health.ok('unboosted_images')

@@ -154,3 +154,29 @@ def posterior_from_joint_state(stamp_ns: int, frame_id: str, names, position, ve
     return PlacePosterior(stamp_ns=stamp_ns, frame_id=frame_id, labels=names,
                           probabilities=np.asarray(position, dtype=np.float64),
                           likelihood=likelihood)
+
+
+def likelihood_from_joint_state(stamp_ns: int, frame_id: str, names, position, velocity,
+                                effort) -> PlacePosterior:
+    """Decode a *likelihood* message (the ``place_filter`` node's input): the per-frame
+    likelihood is ``effort`` (or ``position`` when ``effort`` is empty), non-negative and
+    finite, known only up to scale. Returned normalised as both vectors of a PlacePosterior
+    (the filter replaces ``probabilities``). PosteriorError names the problem."""
+    names = tuple(names)
+    values = effort if len(effort) else position
+    if len(values) != len(names):
+        raise PosteriorError(f'likelihood message has {len(names)} names but {len(values)} '
+                             'values (in effort, or in position when effort is empty)')
+    if len(velocity):
+        raise PosteriorError('likelihood message must leave "velocity" empty')
+    lik = np.asarray(values, dtype=np.float64)
+    if lik.size == 0:
+        raise PosteriorError('likelihood message has no values')
+    if not np.all(np.isfinite(lik)) or np.any(lik < 0):
+        raise PosteriorError('likelihood values must be finite and non-negative')
+    total = float(lik.sum())
+    if total <= 0:
+        raise PosteriorError('likelihood is zero for every class')
+    lik = lik / total
+    return PlacePosterior(stamp_ns=stamp_ns, frame_id=frame_id, labels=names,
+                          probabilities=lik, likelihood=lik)

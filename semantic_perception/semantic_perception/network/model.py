@@ -57,12 +57,13 @@ class Prediction:
     features: np.ndarray
 
 
-def native_bfloat16() -> bool:
-    """True when this CPU computes bfloat16 natively (AMX-BF16 or AVX512-BF16): there oneDNN
-    runs bfloat16 convolutions several times faster than float32. Without those instructions
+def native_bfloat16(cpuinfo: str = '/proc/cpuinfo') -> bool:
+    """True when this CPU computes bfloat16 natively (AMX-BF16 or AVX512-BF16 among the x86
+    ``flags`` of ``cpuinfo``): there oneDNN runs bfloat16 convolutions several times faster
+    than float32. Without those instructions (or without ``/proc/cpuinfo``, e.g. not Linux)
     bfloat16 is emulated and no faster, so ``auto`` stays with float32."""
     try:
-        with open('/proc/cpuinfo', encoding='ascii', errors='replace') as handle:
+        with open(cpuinfo, encoding='ascii', errors='replace') as handle:
             flags = next((line for line in handle if line.startswith('flags')), '')
     except OSError:
         return False
@@ -158,7 +159,8 @@ class NetworkModel:
                 f'{self.spec.describe()}, {self.device.type} {self.precision}')
 
 
-def _guess_format(path: Path, architecture: str) -> str:
+def guess_format(path: Path, architecture: str = 'auto') -> str:
+    """``caffe`` or ``torch``: forced by ``architecture``, else by extension, else by content."""
     if architecture == 'caffe':
         return 'caffe'
     if architecture == 'torchvision_alexnet':
@@ -269,7 +271,7 @@ def load_network(weights: str | os.PathLike, *, prototxt: str | os.PathLike | No
     path = Path(weights)
     if not path.is_file():
         raise ModelFileError(path, 'weight file not found')
-    file_format = _guess_format(path, architecture)
+    file_format = guess_format(path, architecture)
     if file_format == 'caffe':
         net = read_caffemodel(path)
         if prototxt:

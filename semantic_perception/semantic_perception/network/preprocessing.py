@@ -128,10 +128,23 @@ def _resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
                       else cv2.INTER_LINEAR)
 
 
+#: Most tiles per image: covers aspect ratios up to 8:1 (panoramic strips), and bounds the
+#: memory one message can claim (a 1x3000 image would otherwise become 3000 tiles).
+MAX_TILES = 8
+
+
 def tile_boxes(height: int, width: int) -> list[tuple[int, int, int, int]]:
-    """(top, left, h, w) of the square tiles that cover an image (see module docstring)."""
+    """(top, left, h, w) of the square tiles that cover an image (see module docstring).
+
+    ImageError for an aspect ratio that would need more than :data:`MAX_TILES` tiles.
+    """
     short, long = min(height, width), max(height, width)
+    if short < 1:
+        raise ImageError(f'cannot tile a {width}x{height} image')
     n = max(1, math.ceil(long / short - 1e-9))
+    if n > MAX_TILES:
+        raise ImageError(f'a {width}x{height} image would need {n} tiles (at most '
+                         f'{MAX_TILES}); use squeeze or center_crop for such aspect ratios')
     offsets = [round(i * (long - short) / (n - 1)) for i in range(n)] if n > 1 else [0]
     if width >= height:
         return [(0, off, short, short) for off in offsets]

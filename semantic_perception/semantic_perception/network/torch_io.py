@@ -128,6 +128,9 @@ def build_torchvision_alexnet(state: Mapping[str, torch.Tensor],
         raise ModelFileError(source, 'convolution weights must be 4-D')
     widths = [int(w.shape[0]) for w in conv_w]
     in_channels = int(conv_w[0].shape[1])
+    if in_channels != 3:
+        raise ModelFileError(source, f'features.0.weight takes {in_channels} input channels; '
+                             'an image network takes 3 (RGB)')
     fc6, fc7, fc8 = (state[f'{k}.weight'] for k in _FC_KEYS)
     if fc6.ndim != 2 or fc7.ndim != 2 or fc8.ndim != 2:
         raise ModelFileError(source, 'fully connected weights must be 2-D')

@@ -20,7 +20,11 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import CompressedImage, Image, JointState
 from std_msgs.msg import String
 
-from semantic_perception.common.posterior import PlacePosterior, posterior_from_joint_state
+from semantic_perception.common.posterior import (
+    PlacePosterior,
+    likelihood_from_joint_state,
+    posterior_from_joint_state,
+)
 from semantic_perception.images import decode_compressed, decode_raw, to_rgb8
 
 NS_PER_S = 1_000_000_000
@@ -55,6 +59,13 @@ def posterior_from_msg(msg: JointState) -> PlacePosterior:
     """Decode a ``sensor_msgs/JointState`` place posterior; PosteriorError if malformed."""
     return posterior_from_joint_state(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
                                       msg.name, msg.position, msg.velocity, msg.effort)
+
+
+def likelihood_from_msg(msg: JointState) -> PlacePosterior:
+    """Decode a per-frame place likelihood (``place_filter`` input; see
+    :func:`~semantic_perception.common.posterior.likelihood_from_joint_state`)."""
+    return likelihood_from_joint_state(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                                       msg.name, msg.position, msg.velocity, msg.effort)
 
 
 def label_to_msg(label: str) -> String:

@@ -126,6 +126,16 @@ class NodeHealth:
         else:
             self._suppressed[kind] += 1
 
+    def unexpected(self, kind: str, exc: BaseException) -> None:
+        """Count and log (with its traceback) an exception a callback did not expect, so a bug
+        or a resource problem in one input never stops the node; counted as ``<kind>_error``."""
+        import traceback
+
+        self._node.get_logger().error(
+            f'{kind}: unexpected {type(exc).__name__}: {exc}\n'
+            + ''.join(traceback.format_exception(type(exc), exc, exc.__traceback__)))
+        self.reject(f'{kind}_error', f'{type(exc).__name__}: {exc}')
+
     def status(self) -> DiagnosticStatus:
         level = DiagnosticStatus.WARN if self._errors_since_publish else DiagnosticStatus.OK
         rejected_total = sum(self.rejected.values())

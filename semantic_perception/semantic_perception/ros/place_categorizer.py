@@ -187,11 +187,21 @@ class PlaceCategorizerNode(Node):
         if msg is None:
             return
         try:
+            self._process(msg)
+        except Exception as exc:  # torch, OpenCV, memory: one image never stops the node
+            self.health.unexpected('image', exc)
+
+    def _process(self, msg) -> None:
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        if stamp_ns < 0:
+            # a posterior needs a valid stamp; reject before the filter sees the frame
+            self.health.reject('image', f'negative image stamp ({msg.header.stamp.sec} s)')
+            return
+        try:
             rgb = rgb8_from_msg(msg)
         except ImageError as exc:
             self.health.reject('image', str(exc))
             return
-        stamp_ns = stamp_to_ns(msg.header.stamp)
         jump = self.config.node.reset_on_time_jump_s
         if self._last_stamp_ns is not None and jump > 0 and \
                 stamp_ns < self._last_stamp_ns - int(jump * 1e9):
@@ -216,6 +226,12 @@ class PlaceCategorizerNode(Node):
         self.health.ok('image')
 
     def _poll_classifiers(self) -> None:
+        try:
+            self._rescan_classifiers()
+        except Exception as exc:  # a broken file in the directory must not stop the node
+            self.health.unexpected('classifier', exc)
+
+    def _rescan_classifiers(self) -> None:
         scan = self.classifiers.scan()
         for problem in scan.errors:
             self.health.reject('classifier', problem)

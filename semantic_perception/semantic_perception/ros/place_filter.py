@@ -1,7 +1,7 @@
 """Node ``place_filter``: the Bayes filter alone, for place likelihoods from any classifier.
 
-Subscribes ``place_likelihood`` (sensor_msgs/JointState; the per-frame likelihood in
-``effort``, or in ``position`` when ``effort`` is empty), publishes the filtered
+Subscribes ``place_likelihood`` (sensor_msgs/JointState; the per-frame likelihood, up to scale,
+in ``effort``, or in ``position`` when ``effort`` is empty), publishes the filtered
 ``place_posterior`` and ``place_label`` exactly as ``place_categorizer`` does.
 """
 
@@ -17,7 +17,7 @@ from semantic_perception.common.labels import load_label_set
 from semantic_perception.common.posterior import PosteriorError
 from semantic_perception.likelihood_filter import LikelihoodFilter
 from semantic_perception.perception_config import load_perception_config
-from semantic_perception.ros.conversions import label_to_msg, posterior_from_msg, posterior_to_msg
+from semantic_perception.ros.conversions import label_to_msg, likelihood_from_msg, posterior_to_msg
 from semantic_perception.ros.node_tools import NodeHealth, Param, declare_parameters, run_node
 
 NODE_NAME = 'place_filter'
@@ -48,7 +48,7 @@ class PlaceFilterNode(Node):
 
     def _on_likelihood(self, msg: JointState) -> None:
         try:
-            posterior = self.filter.step(posterior_from_msg(msg))
+            posterior = self.filter.step(likelihood_from_msg(msg))
         except PosteriorError as exc:
             self.health.reject('bad_likelihood', str(exc))
             return
