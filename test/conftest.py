@@ -16,7 +16,8 @@ def _domain_id() -> int:
     """A ROS domain per test process, so parallel runs on one machine do not cross-talk."""
     if 'ROS_DOMAIN_ID' in os.environ:
         return int(os.environ['ROS_DOMAIN_ID'])
-    return 20 + os.getpid() % 180
+    # within ROS 2's safe range 0-101, below the replay's node mode (55..99)
+    return 10 + os.getpid() % 45
 
 
 @pytest.fixture

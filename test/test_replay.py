@@ -109,8 +109,71 @@ def test_a_failed_replay_keeps_the_previous_outputs(world, tmp_path):
 
 
 def test_posteriors_of_another_domain_stop_the_replay(world, tmp_path):
-    with pytest.raises(ReplayError, match="domain 'campus' has"):
+    # with the shipped (office) costs the domain mismatch is caught before reading the bag
+    with pytest.raises(ConfigError, match="profiles are for domain 'office' but the label set "
+                                          "is 'campus'"):
         replay(world.bag, tmp_path / 'out', load_replay_config(domain='campus'))
+    costs = tmp_path / 'campus_costs.yaml'
+    costs.write_text('version: 1\ndomain: campus\nprofiles:\n  any:\n    labels: {}\n'
+                     'schedule:\n  time_zone: UTC\n  default: any\n')
+    config = load_replay_config(domain='campus', costs_config=str(costs),
+                                plans=PlanRequest(goal='office'))
+    with pytest.raises(ReplayError, match="domain 'campus' has"):
+        replay(world.bag, tmp_path / 'out', config)
+    assert not any(tmp_path.glob('out*'))
+
+
+def test_plan_requests_are_checked_before_the_replay(world, tmp_path):
+    with pytest.raises(ReplayError, match="plans.goal 'kitchn'"):
+        replay(world.bag, tmp_path / 'out', load_replay_config(plans=PlanRequest(goal='kitchn')))
+    with pytest.raises(ReplayError, match='no places.csv'):
+        replay(world.bag, tmp_path / 'out', _config(ground_truth=str(tmp_path / 'nothing')))
+    with pytest.raises(ConfigError, match='file not found'):
+        replay(world.bag, tmp_path / 'out', _config(costs_config=str(tmp_path / 'no.yaml')))
+    assert not any(tmp_path.glob('out*'))
+    from semantic_perception.common.config import find_config
+    bad = tmp_path / 'replay.yaml'
+    bad.write_text(find_config('replay.yaml').read_text().replace(
+        'start: first_pose', 'start: firstpose'))
+    with pytest.raises(ConfigError, match="plans.start: 'firstpose': expected first_pose"):
+        load_replay_config(bad)
+
+
+def test_a_bag_given_by_its_metadata_file_finds_its_ground_truth(world, replayed, tmp_path):
+    result = replay(world.bag / 'metadata.yaml', tmp_path / 'out', _config())
+    assert result.bag == world.bag and result.accuracy is not None and result.world
+    first, _ = replayed
+    assert (tmp_path / 'out' / 'report.md').read_bytes() == (first.out / 'report.md'
+                                                              ).read_bytes()
+
+
+def test_corruption_in_the_middle_of_a_bag(world, tmp_path):
+    bag = tmp_path / 'damaged'
+    shutil.copytree(world.bag, bag)
+    mcap = next(bag.glob('*.mcap'))
+    data = bytearray(mcap.read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 4096] = b'\xff' * 4096          # footer and index intact
+    mcap.write_bytes(bytes(data))
+    with pytest.raises(BagError, match='damaged'):
+        replay(bag, tmp_path / 'out', _config())
+    assert not any(tmp_path.glob('out*'))
+
+
+def test_a_separate_process_gives_the_same_bytes(world, replayed, tmp_path):
+    """Determinism across processes (hash seeds, thread pools), not only within one."""
+    import subprocess
+    import sys
+    out = tmp_path / 'cli'
+    code = ('import sys\nfrom semantic_nav.replay.config import PlanRequest, '
+            'load_replay_config\nfrom semantic_nav.replay.pipeline import replay\n'
+            "replay(sys.argv[1], sys.argv[2], load_replay_config(plans=PlanRequest("
+            "goal='conference_room')), progress=False)\n")
+    subprocess.run([sys.executable, '-c', code, str(world.bag), str(out)], check=True,
+                   env={**__import__('os').environ, 'PYTHONHASHSEED': '12345'})
+    first, _ = replayed
+    for path in sorted(first.out.iterdir()):
+        assert (out / path.name).read_bytes() == path.read_bytes(), path.name
 
 
 def test_bad_replay_config_names_the_key(tmp_path):
@@ -166,8 +229,10 @@ def test_out_of_order_and_malformed_messages_are_counted(world, tmp_path):
             writer.write(conns[conn.topic], t, serialize(msg))
     result = replay(bag, tmp_path / 'out', _config(ground_truth=''))
     assert result.rejected['bad_posterior'] == 1
-    assert sum(v for k, v in result.rejected.items() if 'scan' in k or 'stale' in k
-               or 'order' in k) >= scans // 10 - 1
+    # each scan stamped 5 s in the past is refused once, for being stale
+    from collections import Counter
+    assert result.rejected == result.mapper.stats.rejected + Counter(bad_posterior=1)
+    assert sum(result.mapper.stats.rejected.values()) == scans // 10
     assert (tmp_path / 'out' / 'report.md').is_file()
     assert result.accuracy is None  # ground truth switched off
 

@@ -156,10 +156,16 @@ class DemoWorld:
 
 
 def config_digest(config: DemoWorldConfig) -> str:
-    """A digest of everything that shapes the generated world (to know when to regenerate)."""
+    """A digest of everything that shapes the generated world -- the configuration and the
+    generator's own code -- to know when a saved world is stale."""
     import hashlib
 
-    return hashlib.sha256(repr(dataclasses.replace(config, source='')).encode()).hexdigest()[:16]
+    digest = hashlib.sha256(repr(dataclasses.replace(config, source='')).encode())
+    here = Path(__file__).resolve().parent
+    for code in sorted([*here.glob('*.py'), here.parent / 'ground_truth.py',
+                        here.parent / 'bag_messages.py']):
+        digest.update(code.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def is_current(directory: str | os.PathLike, config: DemoWorldConfig) -> bool:

@@ -5,8 +5,17 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 from semantic_perception.common.config import ConfigError
+
+
+def _errors() -> tuple[type[Exception], ...]:
+    """What a replay command reports as an error (imported only when one happens)."""
+    from semantic_nav.map_files import MapFileError
+    from semantic_nav.replay.bag_source import BagError
+    from semantic_nav.replay.pipeline import ReplayError
+    return (BagError, ReplayError, ConfigError, MapFileError, OSError)
 
 
 def add_replay_commands(sub: argparse._SubParsersAction) -> None:
@@ -51,7 +60,7 @@ def _cmd_carmen_to_bag(args: argparse.Namespace) -> int:
 
     try:
         path, scans = carmen_to_bag(args.log, args.out, args.storage, args.range_max)
-    except CarmenError as exc:
+    except (CarmenError, OSError) as exc:
         print(f'semantic-nav carmen-to-bag: error: {exc}', file=sys.stderr)
         return 2
     print(f'wrote {path}: {scans} scans (/scan, /odom, /tf_static, /clock)')
@@ -59,41 +68,46 @@ def _cmd_carmen_to_bag(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from semantic_nav.demo_world.world import generate, is_current, load_demo_world_config
     from semantic_nav.replay.config import load_replay_config
     from semantic_nav.replay.pipeline import replay
 
     out = Path(args.out)
-    world_config = load_demo_world_config()
-    if args.regenerate or not is_current(out / 'world', world_config):
+    try:
+        world_config = load_demo_world_config()
+        if args.regenerate or not is_current(out / 'world', world_config):
+            start = time.perf_counter()
+            world = generate(out / 'world', world_config)
+            print(f'generated the demo world in {time.perf_counter() - start:.1f} s: '
+                  f'{world.scans} scans, {world.frames} camera frames, {world.length_m:.0f} m '
+                  'driven (the floor, robot and place classifier are SIMULATED)')
+        else:
+            print(f'using the up-to-date demo world in {out / "world"}')
         start = time.perf_counter()
-        world = generate(out / 'world', world_config)
-        print(f'generated the demo world in {time.perf_counter() - start:.1f} s: '
-              f'{world.scans} scans, {world.frames} camera frames, {world.length_m:.0f} m '
-              'driven (the floor, robot and place classifier are SIMULATED)')
-    else:
-        print(f'using the up-to-date demo world in {out / "world"}')
-    start = time.perf_counter()
-    result = replay(out / 'world' / 'bag', out / 'replay', load_replay_config())
+        result = replay(out / 'world' / 'bag', out / 'replay', load_replay_config())
+    except _errors() as exc:
+        print(f'semantic-nav demo: error: {exc}', file=sys.stderr)
+        return 2
     return _print_result(result, time.perf_counter() - start)
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from semantic_nav.map_files import MapFileError
-    from semantic_nav.replay.bag_source import BagError
     from semantic_nav.replay.config import load_replay_config
-    from semantic_nav.replay.pipeline import ReplayError, replay
+    from semantic_nav.replay.pipeline import replay
 
     try:
         overrides = {}
+        # paths given on the command line are relative to the working directory
         if args.ground_truth is not None:
-            overrides['ground_truth'] = args.ground_truth
+            overrides['ground_truth'] = str(Path(args.ground_truth).resolve()) \
+                if args.ground_truth else ''
         if args.weights:
-            overrides['weights'] = args.weights
+            overrides['weights'] = str(Path(args.weights).resolve())
         config = load_replay_config(args.config, **overrides)
         if args.ros:
+            if args.weights or args.ground_truth is not None:
+                print('semantic-nav replay: note: --weights and --ground-truth apply to the '
+                      'launch-free replay, not to --ros', file=sys.stderr)
             # the node layer runs in its own process: the CLI (a core module) never imports
             # rclpy, and the replay's DDS participants live and die with that process
             import subprocess
@@ -104,7 +118,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             return subprocess.run(cmd).returncode
         start = time.perf_counter()
         result = replay(args.bag, args.out, config)
-    except (BagError, ReplayError, ConfigError, MapFileError) as exc:
+    except _errors() as exc:
         print(f'semantic-nav replay: error: {exc}', file=sys.stderr)
         return 2
     return _print_result(result, time.perf_counter() - start)
@@ -115,13 +129,15 @@ def _print_result(result, wall: float) -> int:
           f'({result.duration_s / wall:.1f}x real time) into {result.out}')
     if result.accuracy is not None:
         t = result.accuracy.total
-        print(f'place accuracy over {t.frames} frames: ML {100 * t.ml:.1f} %, '
-              f'MAP {100 * t.map:.1f} %')
+        ml = 'n/a' if t.ml != t.ml else f'{100 * t.ml:.1f} %'   # NaN: no likelihoods
+        print(f'place accuracy over {t.frames} frames: ML {ml}, MAP {100 * t.map:.1f} %')
     if result.area is not None:
         print(f'map-area accuracy {100 * result.area.accuracy:.1f} % '
               f'(coverage {100 * result.area.coverage:.1f} %)')
     for outcome in result.plans:
         text = outcome.plan.summary() if outcome.plan is not None else outcome.error
         print(f'plan at {outcome.time}: {text}')
+    for note in result.notes:
+        print(f'note: {note}', file=sys.stderr)
     print(f'report: {result.out / "report.md"}')
     return 0

@@ -66,6 +66,13 @@ def _point_or_name(node: ConfigNode, key: str, default):
     raise node.error('expected a name or [x, y]', key)
 
 
+def _start(node: ConfigNode):
+    start = _point_or_name(node, 'start', 'first_pose')
+    if isinstance(start, str) and start != 'first_pose':
+        raise node.error(f'{start!r}: expected first_pose or [x, y] in the map frame', 'start')
+    return start
+
+
 def load_replay_config(path: str | os.PathLike | None = None, **overrides) -> ReplayConfig:
     """Read ``config/replay.yaml`` (or ``path``); keyword overrides replace fields."""
     path = Path(path) if path is not None else find_config('replay.yaml')
@@ -103,8 +110,7 @@ def load_replay_config(path: str | os.PathLike | None = None, **overrides) -> Re
         costs_config=root.get_str('costs_config', ''),
         ground_truth=root.get_str('ground_truth', 'auto'),
         truth_tolerance_s=root.get_float('truth_tolerance', 0.1, min=0.0, max=60.0),
-        plans=PlanRequest(_point_or_name(plans, 'start', 'first_pose'),
-                          _point_or_name(plans, 'goal', 'kitchen'), times),
+        plans=PlanRequest(_start(plans), _point_or_name(plans, 'goal', 'kitchen'), times),
         map_name=root.get_str('map_name', 'map', pattern=r'[A-Za-z0-9_.-]+'),
         path=str(path))
     return dataclasses.replace(config, **overrides)

@@ -32,6 +32,7 @@ class LaserOdometryStats:
     matched: int = 0
     rejected: int = 0
     too_few_points: int = 0
+    stale: int = 0
 
 
 class LaserOdometry:
@@ -52,6 +53,7 @@ class LaserOdometry:
         self._clouds: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=history)
         self._pose = np.zeros(3)
         self._velocity = np.zeros(3)          # per scan, in the previous scan's frame
+        self._last_stamp: int | None = None
         self.stats = LaserOdometryStats()
 
     def _points(self, scan: LaserScan2D) -> np.ndarray:
@@ -64,8 +66,13 @@ class LaserOdometry:
             points = points[np.linspace(0, len(points) - 1, sm.max_points).astype(int)]
         return points
 
-    def add_scan(self, scan: LaserScan2D) -> tuple[int, Pose2D]:
-        """(stamp_ns, pose of the base in the odometry frame) after this scan."""
+    def add_scan(self, scan: LaserScan2D) -> tuple[int, Pose2D] | None:
+        """(stamp_ns, pose of the base in the odometry frame) after this scan; None for a scan
+        not newer than the last one (it must not move the estimate)."""
+        if self._last_stamp is not None and scan.stamp_ns <= self._last_stamp:
+            self.stats.stale += 1
+            return None
+        self._last_stamp = scan.stamp_ns
         self.stats.scans += 1
         points = self._points(scan)
         previous = self._pose.copy()

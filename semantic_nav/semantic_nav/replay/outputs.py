@@ -84,7 +84,7 @@ def _plans(result: ReplayResult, config: ReplayConfig, smap, directory: Path) ->
 def _timeline(result: ReplayResult, directory: Path) -> None:
     names = result.labels.names
     index = {n: i for i, n in enumerate(names)}
-    t0 = result.start_ns
+    t0 = result.frames[0].stamp_ns   # header stamps: their own time base, not the bag's
     times = np.array([(f.stamp_ns - t0) / 1e9 for f in result.frames])
     rows = []
     if any(f.truth is not None for f in result.frames):

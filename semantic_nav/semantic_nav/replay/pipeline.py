@@ -64,7 +64,6 @@ class ReplayResult:
     messages: Counter = field(default_factory=Counter)
     rejected: Counter = field(default_factory=Counter)
     frames: list[FrameLabels] = field(default_factory=list)
-    posterior_rows: list[tuple[int, np.ndarray]] = field(default_factory=list)
     accuracy: AccuracyTable | None = None
     area: AreaAccuracy | None = None
     plans: list[PlanOutcome] = field(default_factory=list)
@@ -83,11 +82,33 @@ class ReplayResult:
         return (self.end_ns - self.start_ns) / NS
 
 
-def _ground_truth_dir(bag: Path, setting: str) -> Path | None:
+def _check_before_replay(config: ReplayConfig, labels: LabelSet) -> None:
+    """Configuration mistakes fail now, not after minutes of replay."""
+    import re
+
+    from semantic_nav.planning.config import load_cost_config
+
+    load_cost_config(config.resolve(config.costs_config), labels)  # ConfigError names the key
+    goal = config.plans.goal
+    if isinstance(goal, str) and goal not in labels.names and not re.fullmatch(
+            rf'({"|".join(map(re.escape, labels.names))})_\d+', goal):
+        raise ReplayError(f'plans.goal {goal!r} in {config.path} is neither a class of domain '
+                          f'{labels.domain!r} ({", ".join(labels.names)}), a region name '
+                          f'(<class>_<n>, e.g. {labels.names[0]}_1) nor [x, y]')
+    truth = _ground_truth_dir(Path('.'), config.ground_truth, config)
+    if config.ground_truth not in ('', 'auto') and (truth is None or not (
+            truth / 'places.csv').is_file()):
+        raise ReplayError(f'ground truth directory {config.ground_truth!r} has no places.csv')
+    if config.weights and not config.resolve(config.weights).is_file():
+        raise ReplayError(f'weights file {config.resolve(config.weights)} not found')
+
+
+def _ground_truth_dir(bag: Path, setting: str, config: ReplayConfig | None = None
+                      ) -> Path | None:
     if setting == '':
         return None
     if setting != 'auto':
-        return Path(setting)
+        return config.resolve(setting) if config is not None else Path(setting)
     for candidate in (bag.parent / 'ground_truth', bag / 'ground_truth'):
         if (candidate / 'places.csv').is_file():
             return candidate
@@ -114,7 +135,11 @@ class _PosteriorStage:
                 pcfg = dataclasses.replace(pcfg, network=dataclasses.replace(
                     pcfg.network, weights=str(config.resolve(config.weights))))
             pcfg = _with_domain(pcfg, labels)
-            self.categorizer, _ = build_categorizer(pcfg)
+            from semantic_perception.network.errors import ModelFileError
+            try:
+                self.categorizer, _ = build_categorizer(pcfg)
+            except (ModelFileError, ValueError) as exc:
+                raise ReplayError(f'cannot load the Places CNN: {exc}') from exc
             if tuple(self.categorizer.labels) != labels.names:
                 raise ReplayError(f'perception publishes {self.categorizer.labels}, the map '
                                   f'expects {labels.names}')
@@ -181,20 +206,29 @@ def replay(bag: str | Path, out: str | Path, config: ReplayConfig,
     bag, out = Path(bag), Path(out)
     labels = load_label_set(domain=config.domain or None)
     mapping_config = load_mapping_config(config.resolve(config.mapping_config))
+    _check_before_replay(config, labels)
     # everything is written into OUT.partial and renamed to OUT only when complete
     with atomic_directory(out) as partial:
         with BagSource(bag, config.topics) as source:
             found = source.require(('scan',))
             posterior_source, odometry_source = _choose_sources(
                 found, config, _has_weights(config) if 'image' in found else False)
-            result = ReplayResult(partial, bag, labels, posterior_source, odometry_source,
-                                  start_ns=source.start_ns, end_ns=source.end_ns)
+            result = ReplayResult(partial, source.path, labels, posterior_source,
+                                  odometry_source, start_ns=source.start_ns,
+                                  end_ns=source.end_ns)
+            listing = ', '.join(t.topic for t in source.topics())
             if posterior_source == 'none':
-                result.notes.append('the bag has no place posterior or image topic: the map '
-                                    'has occupancy only and no accuracy can be computed')
+                result.notes.append(
+                    f'no place posterior ({config.topics.get("posterior")}) or image '
+                    f'({config.topics.get("image")}) topic in the bag (it has: {listing}): the '
+                    'map has occupancy only and no accuracy can be computed')
             if odometry_source == 'laser':
-                result.notes.append('no odometry topic: odometry from scan matching (laser '
+                result.notes.append(f'no odometry topic ({config.topics.get("odom")}; the bag '
+                                    f'has: {listing}): odometry from scan matching (laser '
                                     'odometry)')
+            if 'image' in found and posterior_source != 'perception':
+                result.notes.append(f'the bag has images ({found["image"].topic}) but no '
+                                    'Places CNN weights are configured: they are not used')
             mapping_config = _laser_mount(source, found, config, mapping_config, result)
             if found['scan'].msgtype.endswith('MultiEchoLaserScan'):
                 result.notes.append(f'{found["scan"].topic} is a MultiEchoLaserScan: the '
@@ -221,23 +255,27 @@ def _laser_mount(source: BagSource, found: dict, config: ReplayConfig, mapping_c
     tf = StaticTransforms()
     for _, _, msg in source.messages(['tf_static']):
         tf.add_message(msg)
+    for problem in tf.skipped:
+        result.notes.append(f'/tf_static: {problem}')
     scan = _first(source, 'scan')
     odom = _first(source, 'odom') if 'odom' in found else None
-    base = odom.child_frame_id if odom is not None and odom.child_frame_id else 'base_link'
+    base = odom.child_frame_id if odom is not None and odom.child_frame_id else \
+        mapping_config.frames.base
     mount = tf.lookup(base, scan.header.frame_id) if scan is not None else None
     if mount is None:
         return mapping_config
+    upside_down = tf.upside_down(base, scan.header.frame_id)
     result.notes.append(f'laser mount from /tf_static ({base} -> {scan.header.frame_id}): '
-                        f'x {mount.x:.3f} m, y {mount.y:.3f} m, yaw {mount.theta:.3f} rad')
-    return mapping_config.with_section('laser', mount=(mount.x, mount.y, mount.theta))
+                        f'x {mount.x:.3f} m, y {mount.y:.3f} m, yaw {mount.theta:.3f} rad'
+                        + (', mounted upside down' if upside_down else ''))
+    return mapping_config.with_section('laser', mount=(mount.x, mount.y, mount.theta),
+                                       upside_down=upside_down)
 
 
 def _run(source: BagSource, found: dict, config: ReplayConfig, labels: LabelSet,
          mapping_config, result: ReplayResult, progress: bool | None) -> None:
-    def reject(kind: str, problem: str) -> None:
-        result.rejected[kind] += 1
-
-    mapper = SemanticMapper(mapping_config, labels, on_reject=reject)
+    # the mapper counts every rejection in mapper.stats.rejected (merged below)
+    mapper = SemanticMapper(mapping_config, labels)
     stage = _PosteriorStage(labels, config, result.posterior_source) \
         if result.posterior_source != 'none' else None
     laser_odom = LaserOdometry(mapping_config) if result.odometry_source == 'laser' else None
@@ -254,7 +292,6 @@ def _run(source: BagSource, found: dict, config: ReplayConfig, labels: LabelSet,
 
     def feed_posterior(post: PlacePosterior) -> None:
         result.frames.append(FrameLabels(post.stamp_ns, post.ml_label, post.map_label))
-        result.posterior_rows.append((post.stamp_ns, post.probabilities))
         mapper.add_posterior(post)
 
     with Progress(total, f'replay {result.bag.name}', enabled=progress) as bar:
@@ -265,7 +302,9 @@ def _run(source: BagSource, found: dict, config: ReplayConfig, labels: LabelSet,
                 if role == 'scan':
                     scan = convert.scan(msg)
                     if laser_odom is not None:
-                        mapper.add_odometry(*laser_odom.add_scan(scan))
+                        odom = laser_odom.add_scan(scan)
+                        if odom is not None:          # None: a stale or repeated scan
+                            mapper.add_odometry(*odom)
                     mapper.add_scan(scan)
                 elif role == 'odom':
                     mapper.add_odometry(*convert.odometry(msg))
@@ -275,8 +314,8 @@ def _run(source: BagSource, found: dict, config: ReplayConfig, labels: LabelSet,
                     feed_posterior(stage.from_recorded(convert.posterior(msg)))
                 elif role == 'image':
                     feed_posterior(stage.from_image(*convert.image_rgb(msg)))
-            except InputRejected as exc:
-                result.rejected[exc.kind] += 1
+            except InputRejected:
+                pass  # counted by the mapper (stats.rejected)
             except convert.ConversionError as exc:
                 result.rejected[f'bad_{role}'] += 1
                 if result.rejected[f'bad_{role}'] == 1:
@@ -288,6 +327,9 @@ def _run(source: BagSource, found: dict, config: ReplayConfig, labels: LabelSet,
     mapper.flush()
     if result.messages['scan'] == 0:
         raise BagError(f'{result.bag}: the scan topic has no messages')
+    if stage is not None and stage.filter.resets:
+        result.notes.append(f'the Bayes filter was reset {stage.filter.resets} times (posterior '
+                            'stamps went back by more than 1 s)')
     result.keyframes = mapper.num_keyframes
     result.loop_closures = len(mapper.loop_closures)
     result.laser_odometry = laser_odom.stats if laser_odom is not None else None
@@ -311,7 +353,7 @@ def evaluate(result: ReplayResult, smap, config: ReplayConfig) -> None:
     """Attach ground truth (when present) and compute the accuracy tables."""
     from semantic_nav.ground_truth import GroundTruthError, load_ground_truth
 
-    truth_dir = _ground_truth_dir(result.bag, config.ground_truth)
+    truth_dir = _ground_truth_dir(result.bag, config.ground_truth, config)
     if truth_dir is None:
         return
     try:

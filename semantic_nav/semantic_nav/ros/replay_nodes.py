@@ -31,6 +31,7 @@ from semantic_nav.replay.bag_source import BagSource
 from semantic_nav.replay.config import ReplayConfig
 from semantic_nav.replay.pipeline import ReplayError
 from semantic_nav.ros.conversions import LATCHED_QOS, pose2d_from_msg, pose2d_to_msg
+from semantic_perception.common.atomic import atomic_directory
 from semantic_perception.ros.conversions import ns_to_stamp
 
 #: rclpy message classes per recorded type name
@@ -94,6 +95,31 @@ def _sim_time(**extra) -> list[Parameter]:
                                                         for k, v in extra.items()]
 
 
+def _mount_note(source: BagSource, found: dict, config: ReplayConfig) -> str:
+    """The nodes take the laser mount from mapping.yaml (no tf2 here): say so when the bag's
+    /tf_static disagrees."""
+    from semantic_nav.mapping.config import load_mapping_config
+    from semantic_nav.replay.static_tf import StaticTransforms
+
+    if 'tf_static' not in found:
+        return ''
+    tf = StaticTransforms()
+    for _, _, msg in source.messages(['tf_static']):
+        tf.add_message(msg)
+    mapping = load_mapping_config(config.resolve(config.mapping_config))
+    scan = next((m for _, _, m in source.messages(['scan'])), None)
+    mount = tf.lookup(mapping.frames.base, scan.header.frame_id) if scan is not None else None
+    if mount is None:
+        return ''
+    configured = mapping.laser.mount
+    if max(abs(mount.x - configured[0]), abs(mount.y - configured[1]),
+           abs(mount.theta - configured[2])) < 1e-6:
+        return ''
+    return (f'note: /tf_static mounts the laser at ({mount.x:.3f}, {mount.y:.3f}, '
+            f'{mount.theta:.3f}) but the mapper node uses laser.mount {configured} of '
+            'mapping.yaml (the launch-free replay uses /tf_static)')
+
+
 def _records_likelihoods(source: BagSource) -> bool:
     """Whether the recorded posteriors carry per-frame likelihoods (JointState effort)."""
     for _, _, msg in source.messages(['posterior']):
@@ -104,15 +130,36 @@ def _records_likelihoods(source: BagSource) -> bool:
 def replay_with_nodes(bag: str | Path, out: str | Path, config: ReplayConfig,
                       rate: float = 4.0, domain_id: int | None = None,
                       settle_s: float = 3.0, timeout_s: float | None = None) -> str:
-    """Play ``bag`` through the real nodes; returns a summary (see module docstring)."""
+    """Play ``bag`` through the real nodes; returns a summary (see module docstring).
+
+    ``out`` is replaced only by a complete run; ReplayError (with the summary) when the bag
+    did not play to the end or the map could not be saved.
+    """
+    if not rate > 0:
+        raise ReplayError(f'--rate must be > 0, got {rate}')
+    out = Path(out)
+    # ROS 2's safe domain range on Linux is 0-101; a private one per process
+    domain = domain_id if domain_id is not None else int(os.environ.get(
+        'SEMANTIC_NAV_REPLAY_DOMAIN', 55 + os.getpid() % 45))
+    with atomic_directory(out) as partial:
+        summary, ok = _play(bag, partial, config, rate, domain, settle_s, timeout_s)
+    if not ok:
+        raise ReplayError(summary.replace(str(partial), str(out)))
+    return summary.replace(str(partial), str(out))
+
+
+#: Message types the nodes subscribe to, per role (the launch-free replay takes more).
+_NODE_TYPES = {'scan': 'sensor_msgs/msg/LaserScan', 'odom': 'nav_msgs/msg/Odometry',
+               'pose': 'geometry_msgs/msg/PoseWithCovarianceStamped',
+               'posterior': 'sensor_msgs/msg/JointState'}
+
+
+def _play(bag, out: Path, config: ReplayConfig, rate: float, domain: int, settle_s: float,
+          timeout_s: float | None) -> tuple[str, bool]:
     from semantic_nav.ros.planner_node import SemanticPlannerNode
     from semantic_nav.ros.semantic_mapper import SemanticMapperNode
     from semantic_perception.ros.place_filter import PlaceFilterNode
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    domain = domain_id if domain_id is not None else int(os.environ.get(
-        'SEMANTIC_NAV_REPLAY_DOMAIN', 100 + os.getpid() % 100))
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     nodes: list[Node] = []
@@ -124,6 +171,12 @@ def replay_with_nodes(bag: str | Path, out: str | Path, config: ReplayConfig,
                                   'bag with `rosbags-convert` (the launch-free replay reads it '
                                   'directly)')
             found = source.require(('scan',), ('odom',))
+            for role, info in found.items():
+                if role in _NODE_TYPES and info.msgtype != _NODE_TYPES[role]:
+                    raise ReplayError(f'{info.topic} is {info.msgtype}; the {role} input of '
+                                      f'the nodes takes {_NODE_TYPES[role]} (the launch-free '
+                                      'replay, without --ros, reads it)')
+            mount_note = _mount_note(source, found, config)
             refilter = 'posterior' in found and config.refilter != 'never' and (
                 config.refilter == 'always' or _records_likelihoods(source))
         with BagSource(bag, config.topics) as source:
@@ -177,8 +230,11 @@ def replay_with_nodes(bag: str | Path, out: str | Path, config: ReplayConfig,
             lines = [f'played {sum(player.published.values())} messages at {rate:g}x '
                      f'({dict(sorted(player.published.items()))}) in '
                      f'{time.monotonic() - wall_start:.1f} s on ROS domain {domain}']
+            ok = player.done
             if not player.done:
                 lines.append('the player did not finish within the time limit')
+            if mount_note:
+                lines.append(mount_note)
             if not save.wait_for_service(timeout_sec=5.0):
                 raise RuntimeError('semantic_mapper/save_map did not come up')
             future = save.call_async(Trigger.Request())
@@ -187,6 +243,7 @@ def replay_with_nodes(bag: str | Path, out: str | Path, config: ReplayConfig,
                 executor.spin_once(timeout_sec=0.05)
             result = future.result()
             lines.append(f'semantic_mapper/save_map: {result.message if result else "no reply"}')
+            ok = ok and result is not None and result.success
             lines.append(f'mapper health: {dict(sorted(mapper.health.counts.items()))}, '
                          f'rejected {dict(sorted(mapper.health.rejected.items()))}')
             got, sent = mapper.health.counts['scan'], player.published['scan']
@@ -214,7 +271,7 @@ def replay_with_nodes(bag: str | Path, out: str | Path, config: ReplayConfig,
                 else:
                     lines.append(f'semantic_planner gave no plan for {config.plans.goal!r} '
                                  '(see its log)')
-            return '\n'.join(lines)
+            return '\n'.join(lines), ok
     finally:
         executor.shutdown()
         for node in nodes:

@@ -82,8 +82,8 @@ def atomic_directory(path: str | os.PathLike, create: bool = True) -> Iterator[P
     Yields ``<path>.partial`` (removed first if a crashed run left one; created unless
     ``create`` is False, for writers that insist on creating their directory). If the block
     raises, the partial directory is removed and ``path`` is left as it was; otherwise the old
-    ``path`` is removed and the partial one renamed to it. Nothing half-written ever sits at
-    ``path``.
+    ``path`` is moved aside, the partial one renamed to it, and the old one removed. Nothing
+    half-written ever sits at ``path``.
     """
     path = Path(path)
     partial = path.with_name(path.name + '.partial')
@@ -98,6 +98,11 @@ def atomic_directory(path: str | os.PathLike, create: bool = True) -> Iterator[P
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
+    # swap: the old directory is moved aside first and removed only once the new one is in place
+    old = path.with_name(path.name + '.old')
+    if old.exists():
+        shutil.rmtree(old)
     if path.exists():
-        shutil.rmtree(path)
+        path.rename(old)
     partial.rename(path)
+    shutil.rmtree(old, ignore_errors=True)
