@@ -56,10 +56,20 @@ def test_torchvision_alexnet_is_the_perception_network(torchvision_weights):
 
 
 def test_caffenet_uses_the_imagenet_mean_and_bgr(caffe_weights):
-    classifier = load_classifier(ClassifierSpec(caffe_weights, format='caffe'))
+    classifier = load_classifier(ClassifierSpec(caffe_weights, format='caffe',
+                                                precision='float32'))
     spec = classifier.model.spec
     assert spec.channel_order == 'BGR' and spec.size == (227, 227)
     np.testing.assert_allclose(spec.mean, IMAGENET_BGR_MEAN, rtol=1e-6)
+    # the output is the network on BGR 0-255 pixels minus that mean (an input-sized crop
+    # needs no resizing, so this reference is independent of the preprocessing code)
+    crop = np.random.default_rng(4).integers(0, 256, (227, 227, 3), dtype=np.uint8)
+    bgr = crop[:, :, ::-1].astype(np.float32) - np.array(IMAGENET_BGR_MEAN, np.float32)
+    x = torch.from_numpy(np.ascontiguousarray(bgr.transpose(2, 0, 1)))[None]
+    expected = classifier.model.forward(x)[0].numpy()
+    np.testing.assert_allclose(classifier.predict([crop]), expected, rtol=1e-4, atol=1e-7)
+    swapped = classifier.predict([np.ascontiguousarray(crop[:, :, ::-1])])
+    assert not np.allclose(swapped, expected, rtol=1e-3)   # channel order matters
     custom = load_classifier(ClassifierSpec(caffe_weights, mean='100,110,120'))
     np.testing.assert_allclose(custom.model.spec.mean, [100, 110, 120])
     assert classifier.predict(CROPS).shape == (3, 1000)
