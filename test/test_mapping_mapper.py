@@ -248,3 +248,37 @@ def test_clear_keeps_the_map_frame():
     assert not mapper.snapshot().occupancy_known.any() and mapper.num_keyframes == 0
     observe(mapper, 3 * NS, scan([3.0], 3 * NS), pose=Pose2D(1.5, 0, 0))
     assert mapper.keyframe_poses()[0, 0] == pytest.approx(1.5)
+
+
+def test_robot_pose_is_odometry_carried_by_the_loop_closures(corridor_runs):
+    world, truth, runs = corridor_runs
+    closed, drifted = runs['closed'], runs['open']
+    robot = closed.robot_pose()
+    odometry = syn.drifting_odometry(truth, heading_bias=0.004, scale=1.01)
+    assert robot.stamp_ns == len(truth) * DT
+    # the raw odometry drifted metres away; the map-frame pose is back on the truth
+    assert math.hypot(*(odometry[-1, :2] - truth[-1, :2])) > 2.0
+    assert math.hypot(robot.pose.x - truth[-1, 0], robot.pose.y - truth[-1, 1]) < 0.3
+    # it is the correction map <- odom applied to the newest odometry
+    expected = closed.map_from_odom().compose(Pose2D(*odometry[-1]))
+    assert robot.pose.as_array() == pytest.approx(expected.as_array(), abs=1e-9)
+    # a proper covariance, smaller once loops closed than after the same drive without them
+    cov = robot.covariance
+    assert np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)
+    open_cov = drifted.robot_pose().covariance
+    assert np.trace(cov[:2, :2]) < 0.5 * np.trace(open_cov[:2, :2])
+
+
+def test_robot_pose_before_and_between_keyframes():
+    mapper = SemanticMapper(plain_config(), LABELS)
+    assert mapper.robot_pose() is None
+    mapper.add_odometry(NS, Pose2D(0.0, 0.0, 0.0))
+    assert mapper.robot_pose() is None                      # no keyframe yet: no map frame
+    observe(mapper, 2 * NS, scan([3.0], 2 * NS), pose=Pose2D(0.0, 0.0, 0.0))
+    first = mapper.robot_pose()
+    # odometry after the keyframe moves the pose and grows its uncertainty along the motion
+    mapper.add_odometry(3 * NS, Pose2D(0.1, 0.0, 0.5))
+    moved = mapper.robot_pose()
+    assert moved.stamp_ns == 3 * NS
+    assert (moved.pose.x, moved.pose.theta) == pytest.approx((0.1, 0.5))
+    assert np.trace(moved.covariance) > np.trace(first.covariance)

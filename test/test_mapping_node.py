@@ -51,6 +51,7 @@ def _odom_msg(stamp_ns, pose: Pose2D):
 
 
 def test_node_builds_a_map_from_messages(ros_context, tmp_path):
+    from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
     from nav_msgs.msg import OccupancyGrid, Odometry, Path
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -59,11 +60,15 @@ def test_node_builds_a_map_from_messages(ros_context, tmp_path):
     from std_srvs.srv import Empty, Trigger
     from visualization_msgs.msg import MarkerArray
 
-    from semantic_nav.ros.conversions import LATCHED_QOS, semantic_map_from_msgs
+    from semantic_nav.ros.conversions import (
+        LATCHED_QOS,
+        pose2d_from_msg,
+        semantic_map_from_msgs,
+    )
     from semantic_nav.ros.semantic_mapper import SemanticMapperNode
     from semantic_nav.semantic_map import MapLabels
     from semantic_perception.common.posterior import PlacePosterior
-    from semantic_perception.ros.conversions import posterior_to_msg
+    from semantic_perception.ros.conversions import posterior_to_msg, stamp_to_ns
 
     node = SemanticMapperNode(context=ros_context, parameter_overrides=[
         Parameter('domain', value='office'), Parameter('publish_period', value=0.2),
@@ -82,6 +87,12 @@ def test_node_builds_a_map_from_messages(ros_context, tmp_path):
                                   lambda m, n=name: grids.__setitem__(n, m), LATCHED_QOS)
     robot.create_subscription(MarkerArray, 'semantic_map/labels', markers.append, LATCHED_QOS)
     robot.create_subscription(Path, 'semantic_map/trajectory', paths.append, LATCHED_QOS)
+    robot_poses: list[PoseWithCovarianceStamped] = []
+    corrections: list[TransformStamped] = []
+    robot.create_subscription(PoseWithCovarianceStamped, 'semantic_map/robot_pose',
+                              robot_poses.append, 10)
+    robot.create_subscription(TransformStamped, 'semantic_map/map_to_odom', corrections.append,
+                              10)
     save = robot.create_client(Trigger, 'semantic_mapper/save_map')
     clear = robot.create_client(Empty, 'semantic_mapper/clear')
 
@@ -139,6 +150,21 @@ def test_node_builds_a_map_from_messages(ros_context, tmp_path):
         assert np.count_nonzero(smap.occupancy_state() == 100) > 100
         cubes = {m.text: len(m.points) for m in markers[-1].markers if m.points}
         assert cubes.get('corridor', 0) == np.count_nonzero(labels == corridor)
+        # the map-frame robot pose (what the planner needs without a localizer) and map -> odom
+        core = node.mapper.robot_pose()
+        assert spin_until(executor, lambda: robot_poses and stamp_to_ns(
+            robot_poses[-1].header.stamp) == core.stamp_ns and corrections)
+        sent = robot_poses[-1]
+        assert sent.header.frame_id == 'map' and len(robot_poses) > 0.8 * len(path)
+        assert pose2d_from_msg(sent.pose.pose).as_array() == pytest.approx(
+            core.pose.as_array(), abs=1e-9)
+        cov = np.array(sent.pose.covariance).reshape(6, 6)
+        assert cov[np.ix_([0, 1, 5], [0, 1, 5])] == pytest.approx(core.covariance)
+        assert cov[0, 0] > 0 and cov[2, 2] > 1.0              # z, roll, pitch: not estimated
+        tf = corrections[-1]
+        assert (tf.header.frame_id, tf.child_frame_id) == ('map', 'odom')
+        assert (tf.transform.translation.x, tf.transform.translation.y) == pytest.approx(
+            (core.map_from_odom.x, core.map_from_odom.y), abs=1e-9)
         # save through the service
         assert save.wait_for_service(timeout_sec=5.0)
         future = save.call_async(Trigger.Request())

@@ -194,3 +194,36 @@ def test_write_g2o_round_trip(tmp_path):
     i0, j0, z0, info0 = edge_arrays(data)
     np.testing.assert_allclose(z, z0, rtol=1e-8)
     np.testing.assert_allclose(info, info0, rtol=1e-8)
+
+
+def test_propagated_and_rotated_covariance_match_sampling():
+    """The first-order compose rule and the rotation to map axes against 20,000 samples of
+    x ⊕ delta drawn with GTSAM's own retraction."""
+    import gtsam
+
+    from semantic_nav.mapping.pose_graph import propagate_covariance, rotate_covariance
+
+    rng = np.random.default_rng(3)
+    x, delta = gtsam.Pose2(1.0, 2.0, 0.7), np.array([0.8, 0.3, 0.4])
+    sigma_x = np.diag([0.05, 0.02, 0.03]) ** 2
+    var_d = np.array([0.01, 0.03, 0.02]) ** 2
+    mean = x.compose(gtsam.Pose2(*delta))
+    local, axes = [], []
+    for ex, ed in zip(rng.multivariate_normal(np.zeros(3), sigma_x, 20000),
+                      rng.normal(0.0, np.sqrt(var_d), (20000, 3))):
+        s = x.retract(ex).compose(gtsam.Pose2(*delta).retract(ed))
+        local.append(mean.localCoordinates(s))
+        axes.append([s.x() - mean.x(), s.y() - mean.y(),
+                     math.remainder(s.theta() - mean.theta(), math.tau)])
+
+    def sampling_error(samples, expected) -> np.ndarray:
+        """|sample covariance - expected| in units of its standard error (~√(σᵢ²σⱼ²/N))."""
+        se = np.sqrt(np.outer(np.diag(expected), np.diag(expected)) / len(samples))
+        return np.abs(np.cov(np.array(samples).T) - expected) / se
+
+    predicted = propagate_covariance(sigma_x, delta, var_d)
+    assert sampling_error(local, predicted).max() < 5.0
+    in_map = rotate_covariance(predicted, mean.theta())
+    assert sampling_error(axes, in_map).max() < 5.0
+    # and the rotation matters: the tangent-space covariance is not the map-axes one
+    assert sampling_error(axes, predicted).max() > 20.0

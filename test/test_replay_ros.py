@@ -22,6 +22,7 @@ def test_nodes_build_a_map_and_plan_from_a_recording(tmp_path):
     assert 'played' in summary and "'scan': 401" in summary
     assert 'semantic_mapper/save_map: saved' in summary
     assert "answered semantic_goal 'corridor' with a plan" in summary
+    assert "from the mapper's robot pose" in summary
     smap = load_semantic_map(tmp_path / 'out' / 'map.semantic.yaml')
     labels = smap.label_map()
     corridor = smap.labels.index('corridor')

@@ -44,7 +44,12 @@ from semantic_nav.geometry import Pose2D, interpolate_pose, wrap_angle
 from semantic_nav.mapping.config import MappingConfig
 from semantic_nav.mapping.graph_files import between, compose
 from semantic_nav.mapping.grid import LayeredGrid, evidence_vector
-from semantic_nav.mapping.pose_graph import PoseGraph, sigmas_information
+from semantic_nav.mapping.pose_graph import (
+    PoseGraph,
+    propagate_covariance,
+    rotate_covariance,
+    sigmas_information,
+)
 from semantic_nav.mapping.raycast import (
     box_tiles,
     event_footprints,
@@ -134,6 +139,20 @@ class _LoopHypothesis:
                 and abs(wrap_angle(here[2] - there[2])) <= angle)
 
 
+@dataclass(frozen=True)
+class RobotPose:
+    """The robot's base pose in the map frame (see :meth:`SemanticMapper.robot_pose`)."""
+
+    stamp_ns: int
+    """Stamp of the newest odometry message it was computed from."""
+    pose: Pose2D
+    covariance: np.ndarray
+    """(3, 3) over x [m], y [m], yaw [rad] with x, y along the map axes: the latest keyframe's
+    iSAM2 marginal carried through the odometry since it (NaN if iSAM2 could not give it)."""
+    map_from_odom: Pose2D
+    """The correction map ← odom it used (what ``map -> odom`` would be in tf)."""
+
+
 @dataclass
 class LoopClosureEvent:
     keyframe: int
@@ -215,6 +234,7 @@ class SemanticMapper:
         self._prior_keyframes: set[int] = set()
         self._jump_deltas: deque[np.ndarray] = deque(maxlen=3)
         self._latest_pose: tuple | None = None
+        self._marginal_cache: tuple[int, int, np.ndarray] | None = None
         self._newest_beams: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
         self._travel = 0.0
         self._last_travel_pose: Pose2D | None = None
@@ -453,10 +473,8 @@ class SemanticMapper:
         estimate = self.graph.estimate()
         initial = compose(estimate[prev], _odom_pose(delta))
         key = self.graph.add_pose(initial)
-        dist, turn = math.hypot(delta.x, delta.y), abs(delta.theta)
-        sigma = (np.asarray(pg.odometry_sigma) + dist * np.asarray(pg.odometry_sigma_per_metre)
-                 + turn * np.asarray(pg.odometry_sigma_per_radian))
-        self.graph.add_between(prev, key, delta, sigmas_information(sigma), 'odometry')
+        self.graph.add_between(prev, key, delta, sigmas_information(self._odometry_sigma(delta)),
+                               'odometry')
         self._keyframes.append(keyframe)
         if cfg.scan_matching.enabled:
             self._sequential_match(key, np.vstack([estimate, initial[None]]))
@@ -467,6 +485,13 @@ class SemanticMapper:
         if cfg.loop_closure.enabled and self._search_loops(key, self.graph.estimate()):
             self._optimise(loop=True)
         return True
+
+    def _odometry_sigma(self, delta: Pose2D) -> np.ndarray:
+        """(3,) standard deviations [m, m, rad] of an odometry step ``delta`` (config model)."""
+        pg = self.config.pose_graph
+        dist, turn = math.hypot(delta.x, delta.y), abs(delta.theta)
+        return (np.asarray(pg.odometry_sigma) + dist * np.asarray(pg.odometry_sigma_per_metre)
+                + turn * np.asarray(pg.odometry_sigma_per_radian))
 
     def _gates(self, loop: bool) -> MatchGates:
         sm, lc = self.config.scan_matching, self.config.loop_closure
@@ -860,6 +885,30 @@ class SemanticMapper:
             return None
         est = self.graph.estimate()[-1]
         return Pose2D(*est).compose(self._keyframes[-1].odom.inverse())
+
+    def robot_pose(self) -> RobotPose | None:
+        """The base's pose in the map frame at the newest odometry stamp: that odometry carried
+        by :meth:`map_from_odom` (None before the first keyframe or without odometry). This is
+        what a planner needs when no external localizer runs; the node publishes it."""
+        correction = self.map_from_odom()
+        if correction is None or not self._odom_stamps:
+            return None
+        odom = self._odom_poses[-1]
+        pose = correction.compose(odom)
+        delta = self._keyframes[-1].odom.between(odom)
+        key = len(self._keyframes) - 1
+        cached = self._marginal_cache
+        if cached is None or cached[:2] != (key, self.graph.stats.updates):
+            try:
+                marginal = self.graph.marginal_covariance(key)
+            except RuntimeError as exc:  # an ill-conditioned graph: the pose is still right
+                self._warn(f'no marginal covariance for keyframe {key}: {exc}')
+                marginal = np.full((3, 3), np.nan)
+            cached = self._marginal_cache = (key, self.graph.stats.updates, marginal)
+        local = propagate_covariance(cached[2], delta.as_array(),
+                                     np.square(self._odometry_sigma(delta)))
+        return RobotPose(self._odom_stamps[-1], pose, rotate_covariance(local, pose.theta),
+                         correction)
 
     def snapshot(self) -> SemanticMap:
         meta = {'keyframes': self.num_keyframes, 'loop_closures': len(self.loop_closures),

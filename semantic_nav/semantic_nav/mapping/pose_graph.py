@@ -93,6 +93,22 @@ def _robust(base, kernel: str, width: float):
     return gtsam.noiseModel.Robust.Create(estimator, base)
 
 
+def propagate_covariance(covariance: np.ndarray, delta, delta_variances) -> np.ndarray:
+    """Covariance of x ⊕ delta in its own tangent space, from x's (3, 3) ``covariance`` (x's
+    tangent space) and independent ``delta_variances`` (3,) of the step [m², m², rad²]:
+    Ad(delta⁻¹) Σ Ad(delta⁻¹)ᵀ + diag(delta_variances), GTSAM's first-order compose rule."""
+    adj = _pose(delta).inverse().AdjointMap()
+    return adj @ np.asarray(covariance) @ adj.T + np.diag(np.asarray(delta_variances, float))
+
+
+def rotate_covariance(covariance: np.ndarray, theta: float) -> np.ndarray:
+    """A pose covariance from the pose's own axes (GTSAM tangent space: x, y, yaw) to the
+    axes of the frame the pose is expressed in (ROS messages' convention)."""
+    c, s = math.cos(theta), math.sin(theta)
+    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return rot @ np.asarray(covariance) @ rot.T
+
+
 def sigmas_information(sigmas) -> np.ndarray:
     s = np.asarray(sigmas, dtype=np.float64)
     return np.diag(1.0 / (s * s))
@@ -248,6 +264,11 @@ class PoseGraph:
         z = _pose(self._estimate[i]).between(_pose(self._estimate[j]))
         adj = z.inverse().AdjointMap()
         return adj @ s_ii @ adj.T + s_jj - adj @ s_ij - s_ij.T @ adj.T
+
+    def marginal_covariance(self, key: int) -> np.ndarray:
+        """(3, 3) marginal covariance of keyframe ``key`` in its own tangent space (GTSAM's
+        convention: x, y along the keyframe's axes, then yaw); the key must be solved."""
+        return np.asarray(self._isam.marginalCovariance(key), dtype=np.float64)
 
     def consistency(self, i: int, j: int, measurement, information: np.ndarray) -> float:
         """Squared Mahalanobis distance of a candidate constraint x_i⁻¹ ⊕ x_j = measurement

@@ -11,20 +11,23 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from geometry_msgs.msg import Point, PoseWithCovarianceStamped
+from geometry_msgs.msg import Point, PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from semantic_nav.geometry import Pose2D, planar_covariance
+from semantic_nav.geometry import Pose2D, planar_covariance, quaternion_from_yaw
+from semantic_nav.mapping.mapper import RobotPose
 from semantic_nav.mapping.scan import LaserScan2D, ScanError, scan_from_fields
-from semantic_nav.ros.conversions import MessageError, pose2d_from_msg
+from semantic_nav.ros.conversions import MessageError, pose2d_from_msg, pose2d_to_msg
 from semantic_nav.semantic_map import UNKNOWN, SemanticMap
 from semantic_perception.ros.conversions import ns_to_stamp, stamp_to_ns
 
 LABELS_TOPIC = 'semantic_map/labels'
 TRAJECTORY_TOPIC = 'semantic_map/trajectory'
+ROBOT_POSE_TOPIC = 'semantic_map/robot_pose'
+MAP_TO_ODOM_TOPIC = 'semantic_map/map_to_odom'
 
 
 def scan_from_msg(msg: LaserScan) -> LaserScan2D:
@@ -47,6 +50,44 @@ def pose_with_covariance_from_msg(msg: PoseWithCovarianceStamped
     """(stamp_ns, pose, (3, 3) covariance over x, y, yaw or None if it is all zeros)."""
     return (stamp_to_ns(msg.header.stamp), pose2d_from_msg(msg.pose.pose),
             planar_covariance(msg.pose.covariance))
+
+
+# x, y, yaw of a planar covariance -> rows/columns 0, 1, 5 of geometry_msgs' 6x6
+# (x, y, z, roll, pitch, yaw); z, roll and pitch are fixed for a planar robot, so they get a
+# large variance rather than 0 (which would claim they are known exactly).
+_PLANAR_INDEX = (0, 1, 5)
+_UNUSED_VARIANCE = 1e6
+
+
+def robot_pose_to_msg(robot: RobotPose, map_frame: str) -> PoseWithCovarianceStamped:
+    """The mapper's map-frame robot pose as ``PoseWithCovarianceStamped`` (the message AMCL
+    publishes on ``amcl_pose``); a covariance iSAM2 could not give becomes all zeros, the
+    message convention for "unknown"."""
+    msg = PoseWithCovarianceStamped()
+    msg.header.stamp = ns_to_stamp(robot.stamp_ns)
+    msg.header.frame_id = map_frame
+    msg.pose.pose = pose2d_to_msg(robot.pose)
+    cov = np.zeros((6, 6))
+    if np.all(np.isfinite(robot.covariance)):
+        cov[np.ix_(_PLANAR_INDEX, _PLANAR_INDEX)] = robot.covariance
+        cov[2, 2] = cov[3, 3] = cov[4, 4] = _UNUSED_VARIANCE
+    msg.pose.covariance = cov.reshape(-1).tolist()
+    return msg
+
+
+def map_to_odom_msg(robot: RobotPose, map_frame: str, odom_frame: str) -> TransformStamped:
+    """The correction map ← odom as ``TransformStamped`` (header map, child odom): what a
+    SLAM node would broadcast on ``/tf``; tf2_msgs is not available here, so it is a topic."""
+    msg = TransformStamped()
+    msg.header.stamp = ns_to_stamp(robot.stamp_ns)
+    msg.header.frame_id = map_frame
+    msg.child_frame_id = odom_frame
+    t = robot.map_from_odom
+    msg.transform.translation.x, msg.transform.translation.y = float(t.x), float(t.y)
+    qx, qy, qz, qw = quaternion_from_yaw(t.theta)
+    q = msg.transform.rotation
+    q.x, q.y, q.z, q.w = qx, qy, qz, qw
+    return msg
 
 
 def labels_marker_array(smap: SemanticMap, namespace: str = 'semantic_labels',

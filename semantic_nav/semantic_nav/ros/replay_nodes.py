@@ -4,8 +4,9 @@ that publishes ``/clock`` -- the node wiring on recorded data, without launch fi
 ``replay_with_nodes(bag, out, config)`` runs ``BagPlayer`` -> (``place_filter``) ->
 ``semantic_mapper`` -> ``semantic_planner`` with ``use_sim_time``; when the bag is played it
 calls ``semantic_mapper/save_map`` (map files in ``out``) and asks the planner for the
-configured goal from the first trajectory pose. The nodes use a private ROS domain so a
-replay never talks to (or publishes ``/clock`` into) a live system.
+configured goal from where the robot is: the planner's ``pose`` is the mapper's
+``semantic_map/robot_pose``, as on a robot without an external localizer. The nodes use a
+private ROS domain so a replay never talks to (or publishes ``/clock`` into) a live system.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ from std_srvs.srv import Trigger
 from semantic_nav.replay.bag_source import BagSource
 from semantic_nav.replay.config import ReplayConfig
 from semantic_nav.replay.pipeline import ReplayError
-from semantic_nav.ros.conversions import LATCHED_QOS, pose2d_from_msg, pose2d_to_msg
+from semantic_nav.ros.conversions import LATCHED_QOS, pose2d_from_msg
+from semantic_nav.ros.mapping_conversions import ROBOT_POSE_TOPIC
 from semantic_perception.common.atomic import atomic_directory
 from semantic_perception.ros.conversions import ns_to_stamp
 
@@ -200,22 +202,20 @@ def _play(bag, out: Path, config: ReplayConfig, rate: float, domain: int, settle
                 planner_params['costs_file'] = str(config.resolve(config.costs_config))
             planner = SemanticPlannerNode(
                 context=context, parameter_overrides=_sim_time(**planner_params),
-                cli_args=['--ros-args', '-r', 'pose:=replay/robot_pose', '-r',
+                cli_args=['--ros-args', '-r', f'pose:={ROBOT_POSE_TOPIC}', '-r',
                           'odom:=replay/unused_odom'])
             client = Node('replay_client', context=context)
             nodes += [mapper, planner, client]
             for node in nodes:
                 executor.add_node(node)
             plans: list[PathMsg] = []
-            trajectory: list[PathMsg] = []
             labels: list[str] = []
             client.create_subscription(PathMsg, 'plan', plans.append, LATCHED_QOS)
-            client.create_subscription(PathMsg, 'semantic_map/trajectory', trajectory.append,
-                                       LATCHED_QOS)
             client.create_subscription(String, 'place_label', lambda m: labels.append(m.data),
                                        10)
-            pose_pub = client.create_publisher(PoseWithCovarianceStamped, 'replay/robot_pose',
-                                               10)
+            robot_poses: list[PoseWithCovarianceStamped] = []
+            client.create_subscription(PoseWithCovarianceStamped, ROBOT_POSE_TOPIC,
+                                       robot_poses.append, LATCHED_QOS)
             goal_pub = client.create_publisher(String, 'semantic_goal', 10)
             save = client.create_client(Trigger, 'semantic_mapper/save_map')
 
@@ -252,22 +252,19 @@ def _play(bag, out: Path, config: ReplayConfig, rate: float, domain: int, settle
                              'drops scans while the node is busy (lower --rate)')
             if labels:
                 lines.append(f'place_label messages: {len(labels)} (last {labels[-1]!r})')
-            if trajectory and trajectory[-1].poses and isinstance(config.plans.goal, str):
-                first = pose2d_from_msg(trajectory[-1].poses[0].pose)
-                pose = PoseWithCovarianceStamped()
-                pose.header.frame_id = trajectory[-1].header.frame_id
-                pose.pose.pose = pose2d_to_msg(first)
+            if robot_poses and isinstance(config.plans.goal, str):
+                start = pose2d_from_msg(robot_poses[-1].pose.pose)
                 n_plans = len(plans)
                 deadline = time.monotonic() + 20
                 while len(plans) == n_plans and time.monotonic() < deadline:
-                    pose_pub.publish(pose)
                     goal_pub.publish(String(data=config.plans.goal))
                     for _ in range(20):
                         executor.spin_once(timeout_sec=0.01)
                 if len(plans) > n_plans:
                     lines.append(f'semantic_planner answered semantic_goal '
                                  f'{config.plans.goal!r} with a plan of '
-                                 f'{len(plans[-1].poses)} poses')
+                                 f'{len(plans[-1].poses)} poses from the mapper\'s robot pose '
+                                 f'({start.x:.2f}, {start.y:.2f})')
                 else:
                     lines.append(f'semantic_planner gave no plan for {config.plans.goal!r} '
                                  '(see its log)')

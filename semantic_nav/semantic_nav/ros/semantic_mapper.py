@@ -8,7 +8,13 @@ Subscribes
 Publishes (latched: reliable + transient local, depth 1)
   ``semantic_map/occupancy`` and ``semantic_map/layer/<class>`` (nav_msgs/OccupancyGrid),
   ``semantic_map/labels`` (visualization_msgs/MarkerArray), ``semantic_map/trajectory``
-  (nav_msgs/Path, the optimised keyframe poses), ``/diagnostics``.
+  (nav_msgs/Path, the optimised keyframe poses), ``semantic_map/map_to_odom``
+  (geometry_msgs/TransformStamped, when it changes), ``/diagnostics``.
+Publishes (reliable, transient local, depth 1) at most every ``robot_pose_period`` of
+odometry time
+  ``semantic_map/robot_pose`` (geometry_msgs/PoseWithCovarianceStamped, map frame): the newest
+  odometry carried into the map frame by the pose graph, with the iSAM2 covariance; remap the
+  planner's ``pose`` to it when no external localizer runs.
 Services
   ``~/save_map`` (std_srvs/Trigger): save to the ``save_path`` parameter (DIR/NAME);
   ``~/clear`` (std_srvs/Empty): forget the map and the pose graph (the map frame stays).
@@ -23,7 +29,7 @@ from __future__ import annotations
 import traceback
 from pathlib import Path
 
-from geometry_msgs.msg import PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
@@ -48,10 +54,14 @@ from semantic_nav.ros.conversions import (
 )
 from semantic_nav.ros.mapping_conversions import (
     LABELS_TOPIC,
+    MAP_TO_ODOM_TOPIC,
+    ROBOT_POSE_TOPIC,
     TRAJECTORY_TOPIC,
     labels_marker_array,
+    map_to_odom_msg,
     odometry_from_msg,
     pose_with_covariance_from_msg,
+    robot_pose_to_msg,
     scan_from_msg,
 )
 from semantic_perception.common.labels import load_label_set
@@ -73,6 +83,8 @@ PARAMS = (
           min=0.05, max=600.0, read_only=True),
     Param('save_path', 'semantic_map', 'DIR/NAME that ~/save_map writes (NAME.yaml, .pgm, '
           '.semantic.yaml/.npz, .labels.png, .graph.g2o, .trajectory.tum)'),
+    Param('robot_pose_period', 0.1, 'seconds of odometry time between semantic_map/robot_pose '
+          'messages (0: one per odometry message)', min=0.0, max=60.0, read_only=True),
     Param('label_markers_max', 50000, 'most cubes in semantic_map/labels (every n-th cell '
           'beyond)', min=1, max=10_000_000),
 )
@@ -102,6 +114,12 @@ class SemanticMapperNode(Node):
                             for name in labels.names}
         self._labels_pub = self.create_publisher(MarkerArray, LABELS_TOPIC, LATCHED_QOS)
         self._path_pub = self.create_publisher(PathMsg, TRAJECTORY_TOPIC, LATCHED_QOS)
+        self._robot_pose_pub = self.create_publisher(PoseWithCovarianceStamped,
+                                                     ROBOT_POSE_TOPIC, LATCHED_QOS)
+        self._map_to_odom_pub = self.create_publisher(TransformStamped, MAP_TO_ODOM_TOPIC,
+                                                      LATCHED_QOS)
+        self._robot_pose_stamp = None       # odometry stamp of the last robot_pose sent
+        self._map_to_odom_sent = None       # the correction last sent on map_to_odom
         self.create_subscription(LaserScan, 'scan', self._on_scan, qos_profile_sensor_data)
         self.create_subscription(Odometry, 'odom', self._on_odom, QoSProfile(depth=100))
         self.create_subscription(JointState, 'place_posterior', self._on_posterior,
@@ -135,6 +153,7 @@ class SemanticMapperNode(Node):
 
     def _on_odom(self, msg: Odometry) -> None:
         self._guarded('odom', lambda: self.mapper.add_odometry(*odometry_from_msg(msg)))
+        self.publish_robot_pose()
 
     def _on_posterior(self, msg: JointState) -> None:
         self._guarded('posterior', lambda: self.mapper.add_posterior(posterior_from_msg(msg)))
@@ -161,6 +180,26 @@ class SemanticMapperNode(Node):
         poses = self.mapper.keyframe_poses()
         self._path_pub.publish(path_msg([Pose2D(*p) for p in poses], smap.stamp_ns,
                                         smap.geometry.frame_id))
+        return True
+
+    def publish_robot_pose(self, force: bool = False) -> bool:
+        """Publish ``semantic_map/robot_pose`` when ``robot_pose_period`` of odometry time has
+        passed since the last one (or ``force``), and ``map_to_odom`` when the correction
+        changed; True if a pose went out."""
+        robot = self.mapper.robot_pose()
+        if robot is None:
+            return False
+        frames = self.mapper.config.frames
+        t = robot.map_from_odom
+        if self._map_to_odom_sent != (t.x, t.y, t.theta):
+            self._map_to_odom_sent = (t.x, t.y, t.theta)
+            self._map_to_odom_pub.publish(map_to_odom_msg(robot, frames.map, frames.odom))
+        last = self._robot_pose_stamp
+        if not force and last is not None and \
+                robot.stamp_ns - last < self.params['robot_pose_period'] * 1e9:
+            return False
+        self._robot_pose_stamp = robot.stamp_ns
+        self._robot_pose_pub.publish(robot_pose_to_msg(robot, frames.map))
         return True
 
     def _on_save(self, request: Trigger.Request, response: Trigger.Response):
