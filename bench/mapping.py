@@ -9,7 +9,11 @@ Figures (targets from issue 4):
   incremental one where the last 1 % moved [s];
 * iSAM2 update per keyframe, mean over the 3,500 keyframes of the real M3500 graph fed
   incrementally through the mapper's PoseGraph (loop edges robust) [ms], and its final chi²;
-* observation-store memory per metre driven [kB/m].
+* observation-store memory per metre driven [kB/m];
+* map publication on a 2-million-cell, 5-class map: the per-cell reductions the map topics
+  need (trinary occupancy, layer percentages, label map) through the compiled kernels, the same
+  reductions in numpy (the implementation they replaced, measured in the same run), and the
+  whole message build of the node (occupancy + layer grids + label markers) [s].
 
 The machine is shared (2 cores, several engineers): figures can be depressed by other work.
 """
@@ -285,8 +289,65 @@ def _compose(a, b):
     return compose(np.asarray(a), np.asarray(b))
 
 
+def numpy_map_reductions(smap):
+    """The numpy definitions of occupancy_state, layer_percent and label_map (the baseline)."""
+    from semantic_nav.semantic_map import UNKNOWN, logit, sigmoid
+
+    p = sigmoid(smap.occupancy)
+    p[~smap.occupancy_known] = 0.5
+    state = np.full(p.shape, -1, np.int8)
+    state[p <= smap.thresholds.free] = 0
+    state[p >= smap.thresholds.occupied] = 100
+    state[~smap.occupancy_known] = -1
+    percent = np.rint(smap.layer_probability() * 100.0).astype(np.int8)
+    percent[smap.layers == 0] = -1
+    possible = np.flatnonzero(smap.labels.prior > 0)
+    log_odds = smap.layers[possible] + logit(smap.labels.prior[possible]).astype(
+        np.float32)[:, None, None]
+    best = np.argmax(log_odds, axis=0)
+    confident = np.take_along_axis(log_odds, best[None], axis=0)[0] >= logit(
+        smap.label_threshold)
+    labels = possible[best].astype(np.int16)
+    labels[~(confident & np.any(smap.layers != 0, axis=0))] = UNKNOWN
+    return state, percent, labels
+
+
+def bench_map_publication(bench: Bench) -> None:
+    from semantic_nav.ros.conversions import semantic_map_to_msgs
+    from semantic_nav.ros.mapping_conversions import labels_marker_array
+    from semantic_nav.semantic_map import GridGeometry, MapLabels, SemanticMap
+    from semantic_perception.common.labels import load_label_set
+
+    labels = MapLabels.from_label_set(load_label_set(domain='office'))
+    h, w = 1000, 2000
+    rng = np.random.default_rng(0)
+    known = rng.random((h, w)) < 0.7
+    layers = rng.normal(0.0, 2.0, (len(labels), h, w)).astype(np.float32)
+    layers[:, ~known] = 0.0
+    smap = SemanticMap(GridGeometry(0.05, 0.0, 0.0, w, h), labels,
+                       rng.normal(0.0, 2.0, (h, w)).astype(np.float32), known, layers)
+
+    def kernels():
+        return smap.occupancy_state(), smap.layer_percent(), smap.label_map()
+
+    for got, want in zip(kernels(), numpy_map_reductions(smap)):
+        assert np.array_equal(got, want), 'kernels and numpy disagree'
+    repeat = 3 if bench.quick else 7
+    fast = time_call(kernels, repeat=repeat)
+    slow = time_call(lambda: numpy_map_reductions(smap), repeat=repeat)
+    note = f'{h * w / 1e6:.0f} M cells, {len(labels)} classes'
+    bench.add('map reductions for publishing, kernels', fast, 's', note=note)
+    bench.add('map reductions for publishing, numpy baseline', slow, 's', note=note)
+    bench.add('map reductions speed-up', slow / fast, 'x')
+    whole = time_call(lambda: (semantic_map_to_msgs(smap),
+                               labels_marker_array(smap, max_points=50_000)), repeat=repeat)
+    bench.add('node map messages (grids + label markers)', whole, 's',
+              note=f'{note}; 50,000 marker cubes (~0.2 s of Python Point objects)')
+
+
 def main() -> int:
     bench = Bench('mapping', __doc__)
+    bench_map_publication(bench)
     bench_scan_updates(bench)
     bench_ingest_and_rerender(bench)
     bench_incremental_rerender(bench)

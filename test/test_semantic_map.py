@@ -18,6 +18,7 @@ from semantic_nav.semantic_map import (
     UNKNOWN,
     GridGeometry,
     MapLabels,
+    OccupancyThresholds,
     SemanticMap,
     logit,
     sigmoid,
@@ -197,3 +198,48 @@ def test_label_map_matches_the_probability_definition():
         expected[(prob.max(axis=0) < threshold) | ~smap.semantic_observed()] = UNKNOWN
         np.testing.assert_array_equal(smap.label_map(threshold), expected)
     assert not np.any(smap.label_map(0.01) == 2)  # the impossible class never wins
+
+
+def _random_map(rng, k=6, h=120, w=170):
+    prior = np.array([0.1, 0.25, 0.0, 0.25, 0.2, 0.2])
+    labels = MapLabels(tuple(f'c{i}' for i in range(k)), tuple(f'c{i}' for i in range(k)),
+                       np.zeros((k, 3), np.uint8), prior)
+    layers = rng.normal(0.0, 2.5, (k, h, w)).astype(np.float32)
+    layers[rng.random((k, h, w)) < 0.3] = 0.0          # layers without evidence here
+    layers[:, :7] = 0.0                                 # cells never observed
+    layers[1, 10:20] = layers[3, 10:20]                 # equal priors: exact ties
+    occupancy = rng.normal(0.0, 2.0, (h, w)).astype(np.float32)
+    occupancy[0, :5] = logit(0.25)                      # exactly on a threshold
+    return SemanticMap(GridGeometry(0.05, 0, 0, w, h), labels, occupancy,
+                       rng.random((h, w)) < 0.8, layers,
+                       thresholds=OccupancyThresholds(occupied=0.65, free=0.25))
+
+
+def test_compiled_reductions_equal_their_numpy_definitions():
+    """occupancy_state, layer_percent and label_map (map_kernels) against the numpy
+    definitions they replace, on random maps with unobserved cells, an impossible class, ties
+    and values on a threshold."""
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        smap = _random_map(rng)
+        p = sigmoid(smap.occupancy)
+        state = np.full(p.shape, -1, np.int8)
+        state[p <= 0.25] = 0
+        state[p >= 0.65] = 100
+        state[~smap.occupancy_known] = -1
+        np.testing.assert_array_equal(smap.occupancy_state(), state)
+        percent = np.rint(smap.layer_probability() * 100.0).astype(np.int8)
+        percent[smap.layers == 0] = -1
+        np.testing.assert_array_equal(smap.layer_percent(), percent)
+        possible = np.flatnonzero(smap.labels.prior > 0)
+        for threshold in (0.2, 0.5, 0.9):
+            log_odds = smap.layers[possible] + logit(
+                smap.labels.prior[possible]).astype(np.float32)[:, None, None]
+            best = np.argmax(log_odds, axis=0)
+            confident = np.take_along_axis(log_odds, best[None], axis=0)[0] >= logit(threshold)
+            expected = possible[best].astype(np.int16)
+            expected[~(confident & smap.semantic_observed())] = UNKNOWN
+            np.testing.assert_array_equal(smap.label_map(threshold), expected)
+    # ties go to the first class, as np.argmax
+    tie = smap.label_map(0.01)[10:20]
+    assert not np.any(tie == 3) and np.any(tie == 1)

@@ -241,11 +241,14 @@ class SemanticMap:
 
     def occupancy_state(self) -> np.ndarray:
         """(H, W) int8: -1 unknown, 0 free, 100 occupied (map_server trinary semantics)."""
-        p = self.occupancy_probability()
-        out = np.full(self.geometry.shape, OCCUPANCY_UNKNOWN, dtype=np.int8)
-        out[p <= self.thresholds.free] = OCCUPANCY_FREE
-        out[p >= self.thresholds.occupied] = OCCUPANCY_OCCUPIED
-        out[~self.occupancy_known] = OCCUPANCY_UNKNOWN
+        # = -1 everywhere, then 0 where p <= free, then 100 where p >= occupied, then -1 where
+        # not known, with p = occupancy_probability(); one compiled pass (map_kernels)
+        from semantic_nav import map_kernels
+
+        out = np.empty(self.geometry.shape, dtype=np.int8)
+        map_kernels.occupancy_state(self.occupancy, self.occupancy_known,
+                                    float(self.thresholds.free),
+                                    float(self.thresholds.occupied), out)
         return out
 
     # -- semantic layers ---------------------------------------------------------------------
@@ -259,6 +262,19 @@ class SemanticMap:
             out[possible] = sigmoid(self.layers[possible] + base)
         return out
 
+    def layer_percent(self) -> np.ndarray:
+        """(K, H, W) int8: ``round(100 * layer_probability())``, -1 where a layer holds no
+        evidence (the layer topics' encoding); one compiled pass, no float64 temporaries."""
+        from semantic_nav import map_kernels
+
+        prior = self.labels.prior
+        possible = prior > 0
+        base = np.zeros(len(prior))
+        base[possible] = logit(prior[possible])
+        out = np.empty(self.layers.shape, dtype=np.int8)
+        map_kernels.layer_percent(self.layers, base, possible, out)
+        return out
+
     def semantic_observed(self) -> np.ndarray:
         """(H, W) bool: cells whose layers carry any evidence."""
         return np.any(self.layers != 0, axis=0)
@@ -266,20 +282,17 @@ class SemanticMap:
     def label_map(self, threshold: float | None = None) -> np.ndarray:
         """(H, W) int16: most probable class per cell, :data:`UNKNOWN` where its probability
         is below ``threshold`` (default ``label_threshold``) or the cell was never observed."""
+        from semantic_nav import map_kernels
+
         threshold = self.label_threshold if threshold is None else threshold
-        h, w = self.geometry.shape
         prior = self.labels.prior
         possible = np.flatnonzero(prior > 0)
-        if possible.size == 0:
-            return np.full((h, w), UNKNOWN, dtype=np.int16)
         # sigmoid is monotonic: compare posterior log-odds e_k + logit(prior_k) directly,
-        # without computing (K, H, W) probabilities
-        log_odds = self.layers[possible] + logit(prior[possible]).astype(np.float32)[:, None,
-                                                                                     None]
-        best = np.argmax(log_odds, axis=0)
-        confident = np.take_along_axis(log_odds, best[None], axis=0)[0] >= logit(threshold)
-        out = possible[best].astype(np.int16)
-        out[~(confident & self.semantic_observed())] = UNKNOWN
+        # without computing (K, H, W) probabilities; float32 as the layers, first maximum wins
+        base = logit(prior[possible]).astype(np.float32)
+        out = np.empty(self.geometry.shape, dtype=np.int16)
+        map_kernels.label_map(self.layers, base, possible.astype(np.int64),
+                              float(logit(threshold)), UNKNOWN, out)
         return out
 
     def label_image(self, threshold: float | None = None) -> np.ndarray:

@@ -131,10 +131,7 @@ def grid_from_msg(msg: OccupancyGrid) -> tuple[GridGeometry, np.ndarray, int]:
 
 def layer_percent(smap: SemanticMap) -> np.ndarray:
     """(K, H, W) int8: layer probabilities × 100, -1 where a layer holds no evidence."""
-    prob = smap.layer_probability()
-    out = np.rint(prob * 100.0).astype(np.int8)
-    out[smap.layers == 0] = -1
-    return out
+    return smap.layer_percent()
 
 
 def semantic_map_to_msgs(smap: SemanticMap) -> tuple[OccupancyGrid, dict[str, OccupancyGrid]]:
