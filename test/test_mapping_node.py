@@ -142,6 +142,9 @@ def test_node_builds_a_map_from_messages(ros_context, tmp_path):
             OFFICE) and markers and paths and grids['occupancy'].info.width > 0 and
             node._published_version == node.mapper.map_version and
             len(paths[-1].poses) == node.mapper.num_keyframes, timeout_s=10.0)
+        # the jump from the drive's last scan to the bad ones (10 s) is counted as lost scans
+        lost = round((10**10 - len(path) * 100_000_000) / 100_000_000) - 1
+        assert lost <= node.health.rejected['scan_missed'] < lost + 5
         smap = semantic_map_from_msgs(grids['occupancy'], {n: grids[n] for n in OFFICE.names},
                                       MapLabels.from_label_set(OFFICE))
         labels = smap.label_map()

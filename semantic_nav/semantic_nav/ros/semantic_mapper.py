@@ -41,6 +41,7 @@ from visualization_msgs.msg import MarkerArray
 from semantic_nav.geometry import Pose2D
 from semantic_nav.map_files import MapFileError
 from semantic_nav.mapping.config import load_mapping_config
+from semantic_nav.mapping.gaps import StreamGapMonitor
 from semantic_nav.mapping.grid import GridLimitError
 from semantic_nav.mapping.mapper import InputRejected, SemanticMapper
 from semantic_nav.mapping.pose_graph import PoseGraphError
@@ -66,7 +67,7 @@ from semantic_nav.ros.mapping_conversions import (
 )
 from semantic_perception.common.labels import load_label_set
 from semantic_perception.common.posterior import PosteriorError
-from semantic_perception.ros.conversions import posterior_from_msg
+from semantic_perception.ros.conversions import posterior_from_msg, stamp_to_ns
 from semantic_perception.ros.node_tools import NodeHealth, Param, declare_parameters, run_node
 
 PARAMS = (
@@ -118,6 +119,7 @@ class SemanticMapperNode(Node):
                                                      ROBOT_POSE_TOPIC, LATCHED_QOS)
         self._map_to_odom_pub = self.create_publisher(TransformStamped, MAP_TO_ODOM_TOPIC,
                                                       LATCHED_QOS)
+        self._scan_gaps = StreamGapMonitor()   # scans the sensor QoS dropped, from the stamps
         self._robot_pose_stamp = None       # odometry stamp of the last robot_pose sent
         self._map_to_odom_sent = None       # the correction last sent on map_to_odom
         self.create_subscription(LaserScan, 'scan', self._on_scan, qos_profile_sensor_data)
@@ -149,6 +151,14 @@ class SemanticMapperNode(Node):
             self.health.ok(kind)
 
     def _on_scan(self, msg: LaserScan) -> None:
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        missing = self._scan_gaps.add(stamp_ns)
+        if missing:
+            period = self._scan_gaps.period_ns
+            self.health.reject('scan_missed', f'{missing} scan(s) never arrived before the one '
+                               f'stamped {stamp_ns / 1e9:.3f} s (laser period '
+                               f'{period / 1e6:.1f} ms): the node was busy or the transport '
+                               'dropped them', n=missing)
         self._guarded('scan', lambda: self.mapper.add_scan(scan_from_msg(msg)))
 
     def _on_odom(self, msg: Odometry) -> None:

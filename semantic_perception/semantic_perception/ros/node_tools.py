@@ -109,9 +109,10 @@ class NodeHealth:
     def ok(self, kind: str = 'processed', n: int = 1) -> None:
         self.counts[kind] += n
 
-    def reject(self, kind: str, problem: str) -> None:
-        """Count and log (at most once per ``throttle_s`` per kind) a dropped input."""
-        self.rejected[kind] += 1
+    def reject(self, kind: str, problem: str, n: int = 1) -> None:
+        """Count ``n`` dropped inputs of ``kind`` and log (at most once per ``throttle_s`` per
+        kind) the problem."""
+        self.rejected[kind] += n
         self.last_problem[kind] = problem
         self._errors_since_publish += 1
         now = time.monotonic()
