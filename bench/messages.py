@@ -1,7 +1,12 @@
-"""Message conversion cost: every node converts each posterior once at its boundary.
+"""Message conversion cost: every node converts each posterior once at its boundary; and how
+the nodes of one process are best spun.
 
-Figures: JointState encode and decode of a 220-class posterior [us], and the in-process
-publish -> callback latency through the real middleware [ms].
+Figures: JointState encode and decode of a 220-class posterior [us], the in-process
+publish -> callback latency through the real middleware [ms], and a semantic_mapper fed a
+drive (odometry + 180-beam scan + posterior per frame, the next frame sent when the mapper
+took the last) in one process spun three ways: one SingleThreadedExecutor per node in its own
+thread (``semantic_nav_stack``'s NodeThreads), one rclpy MultiThreadedExecutor for all nodes
+(the baseline), and one SingleThreadedExecutor for all [frames/s].
 """
 
 from __future__ import annotations
@@ -14,6 +19,110 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from benchlib import Bench, time_call
+
+
+def _drive_frames(n: int):
+    """(odometry, scan, posterior) messages of ``n`` frames along the synthetic corridor loop."""
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import LaserScan
+
+    from semantic_nav.geometry import Pose2D, quaternion_from_yaw
+    from semantic_nav.mapping import synthetic as syn
+    from semantic_perception.common.labels import load_label_set
+    from semantic_perception.ros.conversions import ns_to_stamp, posterior_to_msg
+
+    names = load_label_set(domain='office').names
+    world = syn.corridor_loop_world()
+    rng = np.random.default_rng(0)
+    frames = []
+    for i, p in enumerate(syn.loop_path(laps=1.0, step=0.1)[:n]):
+        t = (i + 1) * 100_000_000
+        pose = Pose2D(*p)
+        odom = Odometry()
+        odom.header.stamp = ns_to_stamp(t)
+        odom.header.frame_id = 'odom'
+        odom.pose.pose.position.x, odom.pose.pose.position.y = pose.x, pose.y
+        q = odom.pose.pose.orientation
+        q.x, q.y, q.z, q.w = quaternion_from_yaw(pose.theta)
+        sim = syn.simulate_scan(world, pose, t, beams=180, range_max=15.0, rng=rng)
+        scan = LaserScan()
+        scan.header.stamp = ns_to_stamp(t)
+        scan.header.frame_id = 'laser'
+        scan.angle_min, scan.angle_increment = sim.angle_min, sim.angle_increment
+        scan.angle_max = sim.angle_min + sim.angle_increment * (sim.size - 1)
+        scan.range_min, scan.range_max = sim.range_min, sim.range_max
+        scan.ranges = sim.ranges.tolist()
+        frames.append((odom, scan, posterior_to_msg(syn.region_posterior(world, pose, names,
+                                                                          t))))
+    return frames
+
+
+def _fed_mapper_rate(how: str, frames, domain_id: int) -> float:
+    """Frames/s a semantic_mapper (plus planner) takes when spun ``how``."""
+    import threading
+
+    import rclpy
+    from nav_msgs.msg import Odometry
+    from rclpy.context import Context
+    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState, LaserScan
+
+    from semantic_nav.ros.stack import NodeThreads, build_stack
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    nodes = build_stack(context, perception='none', domain='office')
+    mapper = nodes[0]
+    robot = Node('bench_robot', context=context)
+    pubs = [robot.create_publisher(t, topic, 50) for t, topic in (
+        (Odometry, 'odom'), (LaserScan, 'scan'), (JointState, 'place_posterior'))]
+    if how == 'per-node':
+        spinning = NodeThreads([*nodes, robot], context).start()
+        stop = spinning.shutdown
+    else:
+        executor = MultiThreadedExecutor(num_threads=3, context=context) \
+            if how == 'multi' else SingleThreadedExecutor(context=context)
+        for node in [*nodes, robot]:
+            executor.add_node(node)
+        thread = threading.Thread(target=executor.spin, daemon=True)
+        thread.start()
+
+        def stop():
+            executor.shutdown(timeout_sec=5.0)
+            thread.join(5.0)
+    try:
+        deadline = time.monotonic() + 10
+        while any(p.get_subscription_count() == 0 for p in pubs) and \
+                time.monotonic() < deadline:
+            time.sleep(0.01)
+        start = time.perf_counter()
+        for i, messages in enumerate(frames):
+            for pub, msg in zip(pubs, messages):
+                pub.publish(msg)
+            deadline = time.monotonic() + 2.0
+            while not (mapper.health.counts['scan'] > i and mapper.health.counts['posterior']
+                       > i) and time.monotonic() < deadline:
+                time.sleep(0.001)
+        return len(frames) / (time.perf_counter() - start)
+    finally:
+        stop()
+        for node in [*nodes, robot]:
+            node.destroy_node()
+        context.try_shutdown()
+
+
+def bench_executors(bench: Bench) -> None:
+    frames = _drive_frames(40 if bench.quick else 120)
+    rates = {how: _fed_mapper_rate(how, frames, 78 + i)
+             for i, how in enumerate(('per-node', 'multi', 'single'))}
+    note = f'{len(frames)} frames, mapper + planner, synthetic corridor loop'
+    bench.add('mapper fed in one process, executor per node (semantic_nav_stack)',
+              rates['per-node'], 'frames/s', note=note)
+    bench.add('  baseline: one MultiThreadedExecutor (3 threads)', rates['multi'],
+              'frames/s', note=f'executor per node is {rates["per-node"] / rates["multi"]:.1f}x')
+    bench.add('  one SingleThreadedExecutor for all nodes', rates['single'], 'frames/s',
+              note='no isolation: a busy node holds up the others')
 
 
 def main() -> int:
@@ -66,6 +175,7 @@ def main() -> int:
         ex.shutdown()
     finally:
         context.try_shutdown()
+    bench_executors(bench)
     return bench.report()
 
 

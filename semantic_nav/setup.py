@@ -26,6 +26,7 @@ setup(
             'semantic-nav = semantic_nav.cli:main',
             'semantic_planner = semantic_nav.ros.planner_node:main',
             'semantic_mapper = semantic_nav.ros.semantic_mapper:main',
+            'semantic_nav_stack = semantic_nav.ros.stack:main',
         ],
     },
 )

@@ -238,3 +238,40 @@ def test_bad_map_messages_and_goals_are_counted_not_fatal(ros_context):
         assert node.health.rejected['goal'] == 3
     finally:
         node.destroy_node()
+
+
+def test_odometry_in_the_odom_frame_is_ignored_once_a_localizer_pose_arrived(ros_context):
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.parameter import Parameter
+
+    from semantic_nav.ros.planner_node import SemanticPlannerNode
+
+    def odom(x):
+        msg = Odometry()
+        msg.header.frame_id = 'odom'
+        msg.pose.pose.position.x = x
+        msg.pose.pose.orientation.w = 1.0
+        return msg
+
+    node = SemanticPlannerNode(context=ros_context)
+    try:
+        node._on_odom(odom(1.0))                       # no localizer yet: a warning, counted
+        assert node.robot is None and node.health.rejected['odom'] == 1
+        pose = PoseWithCovarianceStamped()
+        pose.header.frame_id = 'map'
+        pose.pose.pose.position.x = 5.0
+        pose.pose.pose.orientation.w = 1.0
+        node._on_pose(pose)
+        node._on_odom(odom(2.0))                       # the usual setup now: ignored quietly
+        assert node.robot.x == 5.0 and node.health.rejected['odom'] == 1
+        assert node.health.counts['odom_ignored'] == 1
+    finally:
+        node.destroy_node()
+    quiet = SemanticPlannerNode(context=ros_context,
+                                parameter_overrides=[Parameter('use_odom', value=False)])
+    try:
+        assert quiet.count_subscribers('odom') == 0 and not any(
+            s.topic_name.endswith('/odom') for s in quiet.subscriptions)
+    finally:
+        quiet.destroy_node()

@@ -11,8 +11,10 @@ Subscribes
 * the robot pose: ``pose`` (``geometry_msgs/PoseWithCovarianceStamped``, e.g. from AMCL or a
   SLAM localizer) and ``odom`` (``nav_msgs/Odometry``); both must be in the map frame (tf2 is
   not available here), so ``odom`` is used only when its ``header.frame_id`` is the map frame
-  or ``odom_frame_is_map`` is set (simulation with ground-truth odometry). The newest accepted
-  message wins.
+  or ``odom_frame_is_map`` is set (simulation with ground-truth odometry); odometry in another
+  frame is refused with a warning until a ``pose`` arrives, then ignored (counted as
+  ``odom_ignored``: the usual localizer setup). ``use_odom: false`` does not subscribe it. The
+  newest accepted message wins.
 
 Publishes (latched: reliable, transient local, depth 1)
 
@@ -86,6 +88,8 @@ PARAMS = [
     Param('escape_start', True, 'plan out of a lethal but unoccupied start cell (robot too '
           'close to a wall) instead of refusing'),
     Param('replan', True, 're-plan the active goal when the map or the profile changes'),
+    Param('use_odom', True, 'subscribe odom as a pose source too (it is used only in the map '
+          'frame or with odom_frame_is_map)', read_only=True),
     Param('odom_frame_is_map', False, 'accept odom poses whatever their frame (only when odom '
           'is the map frame, e.g. ground truth in simulation)'),
     Param('min_region_cells', 4, 'label components with fewer cells are not regions',
@@ -128,7 +132,9 @@ class SemanticPlannerNode(Node):
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal_pose, 10)
         self.create_subscription(String, 'semantic_goal', self._on_semantic_goal, 10)
         self.create_subscription(PoseWithCovarianceStamped, 'pose', self._on_pose, 10)
-        self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        self._pose_seen = False             # a map-frame pose arrived on `pose`
+        if self.params['use_odom']:
+            self.create_subscription(Odometry, 'odom', self._on_odom, 10)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -285,6 +291,10 @@ class SemanticPlannerNode(Node):
     def _on_odom(self, msg: Odometry) -> None:
         if msg.header.frame_id not in ('', self._map_frame()) and \
                 not self.get_parameter('odom_frame_is_map').value:
+            if self._pose_seen:
+                # the usual setup: poses come from a localizer, odometry is in odom
+                self.health.ok('odom_ignored')
+                return
             self.health.reject('odom', f'odom is in frame {msg.header.frame_id!r}, not the map '
                                        f'frame {self._map_frame()!r}; set odom_frame_is_map '
                                        'if they coincide')
@@ -295,6 +305,7 @@ class SemanticPlannerNode(Node):
         try:
             self.robot = pose2d_from_msg(pose)
             self.health.ok(kind)
+            self._pose_seen = self._pose_seen or kind == 'pose'
         except MessageError as exc:
             self.health.reject(kind, str(exc))
 

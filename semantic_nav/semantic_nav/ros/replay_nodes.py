@@ -197,13 +197,12 @@ def _play(bag, out: Path, config: ReplayConfig, rate: float, domain: int, settle
                 mapper_params['config_file'] = str(config.resolve(config.mapping_config))
             mapper = SemanticMapperNode(context=context,
                                         parameter_overrides=_sim_time(**mapper_params))
-            planner_params = dict(domain_param)
+            planner_params = dict(domain_param, use_odom=False)
             if config.costs_config:
                 planner_params['costs_file'] = str(config.resolve(config.costs_config))
             planner = SemanticPlannerNode(
                 context=context, parameter_overrides=_sim_time(**planner_params),
-                cli_args=['--ros-args', '-r', f'pose:={ROBOT_POSE_TOPIC}', '-r',
-                          'odom:=replay/unused_odom'])
+                cli_args=['--ros-args', '-r', f'pose:={ROBOT_POSE_TOPIC}'])
             client = Node('replay_client', context=context)
             nodes += [mapper, planner, client]
             for node in nodes:
