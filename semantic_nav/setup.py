@@ -14,6 +14,7 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', CONFIG_FILES),
+        (f'share/{PACKAGE}/launch', ['launch/semantic_nav.launch.py']),
     ],
     install_requires=['setuptools'],
     zip_safe=False,

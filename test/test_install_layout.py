@@ -41,6 +41,8 @@ def test_ament_index_and_share(colcon_install, package):
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / package).is_file()
     assert (prefix / 'share' / package / 'package.xml').is_file()
     assert (prefix / 'share' / package / 'config').is_dir()
+    if package == 'semantic_nav':   # where `ros2 launch semantic_nav ...` looks
+        assert (prefix / 'share' / package / 'launch' / 'semantic_nav.launch.py').is_file()
 
 
 @pytest.mark.parametrize('package', PACKAGES)
