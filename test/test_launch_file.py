@@ -112,7 +112,8 @@ def test_filter_localizer_params_file_and_bad_arguments(launch_api):
         'place_filter', 'semantic_mapper', 'semantic_planner']
     assert dict(nodes[2].kwargs['remappings']) == {}          # the localizer's own `pose`
     assert all(n.kwargs['parameters'][0] == '/robot/params.yaml' for n in nodes)
-    assert 'domain' not in nodes[1].kwargs['parameters'][1]   # each node's default
+    # not given: left to the params file (later entries would override it)
+    assert not {'domain', 'use_sim_time'} & set(nodes[1].kwargs['parameters'][1])
     assert [n.kwargs['executable'] for n in _launch(perception='none', planner='false')] == [
         'semantic_mapper']
     with pytest.raises(ValueError, match="perception:='camera'"):

@@ -282,3 +282,24 @@ def test_robot_pose_before_and_between_keyframes():
     assert moved.stamp_ns == 3 * NS
     assert (moved.pose.x, moved.pose.theta) == pytest.approx((0.1, 0.5))
     assert np.trace(moved.covariance) > np.trace(first.covariance)
+
+
+def test_map_from_odom_is_for_the_raw_odometry_after_a_jump_and_survives_clear():
+    """After an odometry reset the mapper keeps its own odometry continuous; map <- odom must
+    still carry the *published* (raw) odometry onto the robot's map pose, and clear() must keep
+    the robot where it was."""
+    mapper = SemanticMapper(plain_config(), LABELS)
+    observe(mapper, NS, scan([3.0], NS), pose=Pose2D(0.0, 0.0, 0.0))
+    raw = Pose2D(-5.0, 3.0, 1.0)                     # the odometry source reset far away
+    mapper.add_odometry(NS + 50_000_000, raw)
+    moved = raw.compose(Pose2D(0.1, 0.0, 0.0))       # then drove 0.1 m straight on
+    mapper.add_odometry(NS + 100_000_000, moved)
+    robot = mapper.robot_pose()
+    assert (robot.pose.x, robot.pose.y, robot.pose.theta) == pytest.approx((0.1, 0.0, 0.0))
+    via_tf = robot.map_from_odom.compose(moved)      # what tf's map -> odom -> base gives
+    assert via_tf.as_array() == pytest.approx(robot.pose.as_array(), abs=1e-9)
+    assert mapper.map_from_odom().as_array() == pytest.approx(
+        robot.map_from_odom.as_array(), abs=1e-12)
+    mapper.clear()
+    observe(mapper, 2 * NS, scan([3.0], 2 * NS), pose=moved)
+    assert mapper.keyframe_poses()[0] == pytest.approx([0.1, 0.0, 0.0], abs=1e-9)

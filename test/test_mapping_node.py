@@ -163,7 +163,7 @@ def test_node_builds_a_map_from_messages(ros_context, tmp_path):
             core.pose.as_array(), abs=1e-9)
         cov = np.array(sent.pose.covariance).reshape(6, 6)
         assert cov[np.ix_([0, 1, 5], [0, 1, 5])] == pytest.approx(core.covariance)
-        assert cov[0, 0] > 0 and cov[2, 2] > 1.0              # z, roll, pitch: not estimated
+        assert cov[0, 0] > 0 and cov[2, 2] == cov[3, 3] == cov[4, 4] == 0.0   # as AMCL
         tf = corrections[-1]
         assert (tf.header.frame_id, tf.child_frame_id) == ('map', 'odom')
         assert (tf.transform.translation.x, tf.transform.translation.y) == pytest.approx(

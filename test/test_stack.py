@@ -1,5 +1,6 @@
-"""semantic_nav_stack: place_filter -> semantic_mapper -> semantic_planner in one process on a
-multi-threaded executor, driven like a robot (odometry, scans, likelihoods, a semantic goal)."""
+"""semantic_nav_stack: place_filter -> semantic_mapper -> semantic_planner in one process, one
+executor thread per node, driven like a robot (odometry, scans, likelihoods, a semantic goal);
+nodes that cannot start; Ctrl-C and SIGTERM on the console script."""
 
 from __future__ import annotations
 
@@ -134,6 +135,14 @@ def test_a_node_that_cannot_start_is_named(ros_context):
             build_stack(context, perception='filter')
     finally:
         context.try_shutdown()
+    context = Context()
+    rclpy.init(context=context, domain_id=_domain_id(), args=[
+        'semantic_nav_stack', '--ros-args', '-p', 'semantic_mapper:robot_pose_period:=100.0'])
+    try:                                          # out of the declared range 0..60
+        with pytest.raises(StackError, match=r'^semantic_mapper: .*robot_pose_period'):
+            build_stack(context, perception='none')
+    finally:
+        context.try_shutdown()
 
 
 def test_console_script_reports_a_node_that_cannot_start():
@@ -145,25 +154,32 @@ def test_console_script_reports_a_node_that_cannot_start():
     assert 'weights' in result.stderr and 'Traceback' not in result.stderr
 
 
-def test_console_script_runs_the_nodes_and_stops_on_ctrl_c(tmp_path):
+@pytest.mark.slow
+@pytest.mark.parametrize('signame, delay_s', [('SIGINT', 0.0), ('SIGINT', 0.05),
+                                              ('SIGINT', 0.3), ('SIGTERM', 0.05)])
+def test_console_script_runs_the_nodes_and_stops_on_a_signal(tmp_path, signame, delay_s):
+    """Stopping races the nodes' first timers and callbacks; with rclpy's own SIGINT handler
+    about one stop in seven crashed in a guard condition (hence the several delays)."""
     import os
     import signal
 
-    env = dict(os.environ, ROS_DOMAIN_ID=str(_domain_id()), PYTHONUNBUFFERED='1')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(_domain_id()), PYTHONUNBUFFERED='1',
+               PYTHONFAULTHANDLER='1')
     log = tmp_path / 'stack.log'
     with log.open('w') as out:
         proc = subprocess.Popen([sys.executable, '-m', 'semantic_nav.ros.stack',
                                  '--perception', 'filter', '--domain', 'office', '--ros-args',
-                                 '-p', 'semantic_mapper:publish_period:=0.5'],
+                                 '-p', 'semantic_mapper:publish_period:=0.05'],
                                 stdout=out, stderr=subprocess.STDOUT, cwd=REPO_ROOT, env=env)
         try:
             assert wait_for(lambda: 'running' in log.read_text(), timeout_s=60.0), \
                 log.read_text()
-            proc.send_signal(signal.SIGINT)
-            assert proc.wait(timeout=20) == 0, log.read_text()
+            time.sleep(delay_s)
+            proc.send_signal(getattr(signal, signame))
+            assert proc.wait(timeout=30) == 0, log.read_text()
         finally:
             if proc.poll() is None:
                 proc.kill()
     text = log.read_text()
     assert 'place_filter, semantic_mapper, semantic_planner running' in text
-    assert 'Traceback' not in text
+    assert 'Traceback' not in text and 'Fatal Python error' not in text

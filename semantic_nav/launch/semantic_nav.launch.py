@@ -8,7 +8,9 @@ and ``semantic_planner``, whose ``pose`` is the mapper's ``semantic_map/robot_po
 Arguments: ``perception``, ``domain`` (every node's label-set domain), ``weights`` (Places CNN
 weights of place_categorizer), ``localizer``, ``planner``, ``use_sim_time``, ``params_file``
 (a ROS parameters YAML given to every node, ``/**:`` or per-node sections), ``scan_topic``,
-``odom_topic``, ``image_topic``.
+``odom_topic``, ``image_topic``. ``domain`` and ``use_sim_time`` are set only when given, so
+a ``params_file`` can carry them; the planner's ``use_odom`` is always false here (its pose is
+in the map frame; odometry is the mapper's).
 
 Not run in this project's CI (launch is not available as a wheel there): a test executes
 this file against stand-ins of the launch API and checks the executables, parameters and
@@ -28,7 +30,8 @@ ARGUMENTS = (
     ('localizer', 'false', "true: the planner's pose comes from an external localizer on "
      "'pose'; false: from the mapper's semantic_map/robot_pose"),
     ('planner', 'true', 'start semantic_planner'),
-    ('use_sim_time', 'false', 'use /clock (recorded data, simulation)'),
+    ('use_sim_time', '', "true: use /clock (recorded data, simulation); '' leaves it to "
+     'params_file (default false)'),
     ('params_file', '', 'ROS parameters YAML passed to every node'),
     ('scan_topic', 'scan', 'the laser scans'),
     ('odom_topic', 'odom', 'the wheel odometry'),
@@ -52,7 +55,11 @@ def _nodes(context):
     if perception not in PERCEPTION:
         raise ValueError(f'launch argument perception:={perception!r}: expected one of '
                          f'{", ".join(PERCEPTION)}')
-    common = {'use_sim_time': _flag(arg('use_sim_time'), 'use_sim_time')}
+    # only what was given: later entries of `parameters` win, so a default here would hide
+    # the same key in params_file
+    common = {}
+    if arg('use_sim_time'):
+        common['use_sim_time'] = _flag(arg('use_sim_time'), 'use_sim_time')
     if arg('domain'):
         common['domain'] = arg('domain')
     extra = [arg('params_file')] if arg('params_file') else []

@@ -879,21 +879,30 @@ class SemanticMapper:
         poses = compose(est[self._scan_kf.view], self._scan_rel.view)
         return self._scan_stamps.view.copy(), poses
 
-    def map_from_odom(self) -> Pose2D | None:
-        """The transform map ← odom implied by the latest keyframe (None before the first)."""
+    def _map_from_corrected(self) -> Pose2D | None:
+        """map ← the mapper's continuous odometry (raw odometry with the jump corrections
+        applied; what the keyframes store), from the latest keyframe."""
         if not self._keyframes:
             return None
         est = self.graph.estimate()[-1]
         return Pose2D(*est).compose(self._keyframes[-1].odom.inverse())
 
+    def map_from_odom(self) -> Pose2D | None:
+        """The transform map ← odom (the odometry frame of the incoming messages, as tf would
+        have it) implied by the latest keyframe; None before the first. After an odometry
+        jump (``odom_jump``) it includes the correction that keeps the mapper's odometry
+        continuous, so it stays right for the raw poses the odometry source publishes."""
+        correction = self._map_from_corrected()
+        return None if correction is None else correction.compose(self._odom_correction)
+
     def robot_pose(self) -> RobotPose | None:
         """The base's pose in the map frame at the newest odometry stamp: that odometry carried
         by :meth:`map_from_odom` (None before the first keyframe or without odometry). This is
         what a planner needs when no external localizer runs; the node publishes it."""
-        correction = self.map_from_odom()
+        correction = self._map_from_corrected()
         if correction is None or not self._odom_stamps:
             return None
-        odom = self._odom_poses[-1]
+        odom = self._odom_poses[-1]           # continuous (jump-corrected) odometry
         pose = correction.compose(odom)
         delta = self._keyframes[-1].odom.between(odom)
         key = len(self._keyframes) - 1
@@ -908,7 +917,7 @@ class SemanticMapper:
         local = propagate_covariance(cached[2], delta.as_array(),
                                      np.square(self._odometry_sigma(delta)))
         return RobotPose(self._odom_stamps[-1], pose, rotate_covariance(local, pose.theta),
-                         correction)
+                         correction.compose(self._odom_correction))
 
     def snapshot(self) -> SemanticMap:
         meta = {'keyframes': self.num_keyframes, 'loop_closures': len(self.loop_closures),

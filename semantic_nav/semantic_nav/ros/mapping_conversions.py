@@ -53,10 +53,9 @@ def pose_with_covariance_from_msg(msg: PoseWithCovarianceStamped
 
 
 # x, y, yaw of a planar covariance -> rows/columns 0, 1, 5 of geometry_msgs' 6x6
-# (x, y, z, roll, pitch, yaw); z, roll and pitch are fixed for a planar robot, so they get a
-# large variance rather than 0 (which would claim they are known exactly).
+# (x, y, z, roll, pitch, yaw); z, roll and pitch stay 0, as AMCL and slam_toolbox publish them
+# (a large value there makes RViz draw a tall covariance ellipsoid).
 _PLANAR_INDEX = (0, 1, 5)
-_UNUSED_VARIANCE = 1e6
 
 
 def robot_pose_to_msg(robot: RobotPose, map_frame: str) -> PoseWithCovarianceStamped:
@@ -70,7 +69,6 @@ def robot_pose_to_msg(robot: RobotPose, map_frame: str) -> PoseWithCovarianceSta
     cov = np.zeros((6, 6))
     if np.all(np.isfinite(robot.covariance)):
         cov[np.ix_(_PLANAR_INDEX, _PLANAR_INDEX)] = robot.covariance
-        cov[2, 2] = cov[3, 3] = cov[4, 4] = _UNUSED_VARIANCE
     msg.pose.covariance = cov.reshape(-1).tolist()
     return msg
 

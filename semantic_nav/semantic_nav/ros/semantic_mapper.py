@@ -26,6 +26,7 @@ messages once and counts what it had to refuse (NodeHealth). Map messages are bu
 
 from __future__ import annotations
 
+import math
 import traceback
 from pathlib import Path
 
@@ -152,13 +153,15 @@ class SemanticMapperNode(Node):
 
     def _on_scan(self, msg: LaserScan) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        missing = self._scan_gaps.add(stamp_ns)
+        stated = msg.scan_time * 1e9 if math.isfinite(msg.scan_time) and msg.scan_time > 0 \
+            else None
+        missing = self._scan_gaps.add(stamp_ns, stated)
         if missing:
-            period = self._scan_gaps.period_ns
+            period = self._scan_gaps.period_ns(stated)
             self.health.reject('scan_missed', f'{missing} scan(s) never arrived before the one '
                                f'stamped {stamp_ns / 1e9:.3f} s (laser period '
-                               f'{period / 1e6:.1f} ms): the node was busy or the transport '
-                               'dropped them', n=missing)
+                               f'{period / 1e6:.1f} ms): the node was busy, the transport '
+                               'dropped them or the stream is throttled', n=missing)
         self._guarded('scan', lambda: self.mapper.add_scan(scan_from_msg(msg)))
 
     def _on_odom(self, msg: Odometry) -> None:
@@ -228,6 +231,9 @@ class SemanticMapperNode(Node):
 
     def _on_clear(self, request: Empty.Request, response: Empty.Response):
         self.mapper.clear()
+        self._scan_gaps.reset()
+        self._robot_pose_stamp = None
+        self._map_to_odom_sent = None
         self.publish_map(force=True)   # subscribers see the empty map at once
         self.get_logger().info('map and pose graph cleared')
         return response

@@ -23,21 +23,35 @@ prefix::
         -r image:=/camera/image_raw -r scan:=/base_scan -p use_sim_time:=true
 
 ``--domain`` sets the ``domain`` parameter of every node, so that the posterior, the map
-layers and the planner's costs carry the same classes. A node that cannot start (no weights,
-a bad YAML file) is reported by name with the reason, and the process exits with status 2.
+layers and the planner's costs carry the same classes; it, and the planner's ``use_odom:
+false``, take precedence over the command line and parameter files. A node that cannot start
+(no weights, a bad YAML file, a bad parameter value) is reported by name with the reason, and
+the process exits with status 2. Ctrl-C or SIGTERM stops the executors, waits for the running
+callbacks, then destroys the nodes (status 0).
+
+Numba kernels may run in several node threads at once, so the process asks numba for a
+thread-safe threading layer (``NUMBA_THREADING_LAYER=threadsafe`` unless set).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 import threading
 
+# before anything imports numba: its default fallback layer (workqueue) aborts the process
+# when two threads run parallel kernels at once (the mapper and the planner may)
+os.environ.setdefault('NUMBA_THREADING_LAYER', 'threadsafe')
+
 import rclpy
 from rclpy.context import Context
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 
 from semantic_nav.ros.mapping_conversions import ROBOT_POSE_TOPIC
 
@@ -78,7 +92,7 @@ def build_stack(context: Context | None = None, perception: str = 'categorizer',
             nodes.append(factory(context=context,
                                  parameter_overrides=[*overrides, *(extra[0] if extra else [])],
                                  cli_args=cli_args or None))
-        except (ValueError, OSError, RuntimeError) as exc:
+        except (ValueError, OSError, RuntimeError, ParameterException) as exc:
             for node in nodes:
                 node.destroy_node()
             raise StackError(f'{name}: {exc}') from exc
@@ -88,9 +102,10 @@ def build_stack(context: Context | None = None, perception: str = 'categorizer',
 class NodeThreads:
     """Spin every node on its own ``SingleThreadedExecutor`` in its own (daemon) thread.
 
-    ``start()`` returns at once; ``wait()`` blocks until the context shuts down (Ctrl-C) or a
-    spin thread dies of an unexpected exception (kept in ``errors``); ``shutdown()`` stops the
-    executors and joins the threads.
+    ``start()`` returns at once; ``wait()`` blocks until the context shuts down or a spin
+    thread dies of an unexpected exception (kept in ``errors``); ``shutdown()`` stops the
+    executors and waits for their threads (rclpy's ``Executor.shutdown`` does not wait for a
+    running callback, the thread's end does), so the nodes can be destroyed safely after it.
     """
 
     def __init__(self, nodes: list[Node], context: Context | None = None):
@@ -123,11 +138,18 @@ class NodeThreads:
                 t.is_alive() for t in self.threads):
             self.threads[0].join(poll_s)
 
-    def shutdown(self, timeout_s: float = 5.0) -> None:
+    def shutdown(self, timeout_s: float = 10.0) -> bool:
+        """Stop every executor and join its thread; False if a callback was still running
+        after ``timeout_s`` (its node must then not be destroyed)."""
         for executor in self.executors:
-            executor.shutdown(timeout_sec=timeout_s)
+            executor.shutdown(timeout_sec=0.0)
         for thread in self.threads:
             thread.join(timeout_s)
+        return not any(t.is_alive() for t in self.threads)
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f'signal {signum}')
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,9 +167,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--domain', default='',
                         help="label-set domain for every node (default: each node's default)")
     args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    # rclpy's own SIGINT handler shuts the context down from the signal while this thread
+    # tears the executors down: the two raced (a crash in the guard condition, seen in about
+    # one Ctrl-C in seven). Signals become KeyboardInterrupt here and the stack stops in order.
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     nodes: list[Node] = []
     spinning = None
+    stopped = True
     try:
         try:
             nodes = build_stack(perception=args.perception, planner=not args.no_planner,
@@ -166,10 +194,16 @@ def main(argv: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        for signum in (signal.SIGINT, signal.SIGTERM):   # one orderly stop, not two
+            signal.signal(signum, signal.SIG_IGN)
         if spinning is not None:
-            spinning.shutdown()
-        for node in nodes:
-            node.destroy_node()
+            stopped = spinning.shutdown()
+        if stopped:
+            for node in nodes:
+                node.destroy_node()
+        else:
+            print('semantic_nav_stack: a callback was still running after 10 s; exiting '
+                  'without destroying the nodes', file=sys.stderr)
         rclpy.try_shutdown()
     return 0
 

@@ -114,7 +114,7 @@ class NodeHealth:
         kind) the problem."""
         self.rejected[kind] += n
         self.last_problem[kind] = problem
-        self._errors_since_publish += 1
+        self._errors_since_publish += n
         now = time.monotonic()
         last = self._last_logged.get(kind)
         if last is None or now - last >= self._throttle_s:
