@@ -23,13 +23,11 @@ from benchlib import Bench, time_call
 
 def _drive_frames(n: int):
     """(odometry, scan, posterior) messages of ``n`` frames along the synthetic corridor loop."""
-    from nav_msgs.msg import Odometry
-    from sensor_msgs.msg import LaserScan
-
-    from semantic_nav.geometry import Pose2D, quaternion_from_yaw
+    from semantic_nav.geometry import Pose2D
     from semantic_nav.mapping import synthetic as syn
+    from semantic_nav.ros.mapping_conversions import odometry_to_msg, scan_to_msg
     from semantic_perception.common.labels import load_label_set
-    from semantic_perception.ros.conversions import ns_to_stamp, posterior_to_msg
+    from semantic_perception.ros.conversions import posterior_to_msg
 
     names = load_label_set(domain='office').names
     world = syn.corridor_loop_world()
@@ -38,22 +36,9 @@ def _drive_frames(n: int):
     for i, p in enumerate(syn.loop_path(laps=1.0, step=0.1)[:n]):
         t = (i + 1) * 100_000_000
         pose = Pose2D(*p)
-        odom = Odometry()
-        odom.header.stamp = ns_to_stamp(t)
-        odom.header.frame_id = 'odom'
-        odom.pose.pose.position.x, odom.pose.pose.position.y = pose.x, pose.y
-        q = odom.pose.pose.orientation
-        q.x, q.y, q.z, q.w = quaternion_from_yaw(pose.theta)
-        sim = syn.simulate_scan(world, pose, t, beams=180, range_max=15.0, rng=rng)
-        scan = LaserScan()
-        scan.header.stamp = ns_to_stamp(t)
-        scan.header.frame_id = 'laser'
-        scan.angle_min, scan.angle_increment = sim.angle_min, sim.angle_increment
-        scan.angle_max = sim.angle_min + sim.angle_increment * (sim.size - 1)
-        scan.range_min, scan.range_max = sim.range_min, sim.range_max
-        scan.ranges = sim.ranges.tolist()
-        frames.append((odom, scan, posterior_to_msg(syn.region_posterior(world, pose, names,
-                                                                          t))))
+        scan = syn.simulate_scan(world, pose, t, beams=180, range_max=15.0, rng=rng)
+        frames.append((odometry_to_msg(t, pose), scan_to_msg(scan), posterior_to_msg(
+            syn.region_posterior(world, pose, names, t))))
     return frames
 
 

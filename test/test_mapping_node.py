@@ -9,45 +9,13 @@ import numpy as np
 import pytest
 from conftest import spin_until
 
-from semantic_nav.geometry import Pose2D, quaternion_from_yaw
+from semantic_nav.geometry import Pose2D
 from semantic_nav.mapping import synthetic as syn
 from semantic_perception.common.labels import load_label_set
 
 pytestmark = pytest.mark.ros
 
 OFFICE = load_label_set(domain='office')
-
-
-def _scan_msg(scan, frame='laser'):
-    from sensor_msgs.msg import LaserScan
-
-    from semantic_perception.ros.conversions import ns_to_stamp
-
-    msg = LaserScan()
-    msg.header.stamp = ns_to_stamp(scan.stamp_ns)
-    msg.header.frame_id = frame
-    msg.angle_min = scan.angle_min
-    msg.angle_increment = scan.angle_increment
-    msg.angle_max = scan.angle_min + scan.angle_increment * (scan.size - 1)
-    msg.range_min, msg.range_max = scan.range_min, scan.range_max
-    msg.ranges = scan.ranges.tolist()
-    return msg
-
-
-def _odom_msg(stamp_ns, pose: Pose2D):
-    from nav_msgs.msg import Odometry
-
-    from semantic_perception.ros.conversions import ns_to_stamp
-
-    msg = Odometry()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.header.frame_id = 'odom'
-    msg.child_frame_id = 'base_link'
-    msg.pose.pose.position.x, msg.pose.pose.position.y = pose.x, pose.y
-    qx, qy, qz, qw = quaternion_from_yaw(pose.theta)
-    o = msg.pose.pose.orientation
-    o.x, o.y, o.z, o.w = qx, qy, qz, qw
-    return msg
 
 
 def test_node_builds_a_map_from_messages(ros_context, tmp_path):
@@ -65,6 +33,7 @@ def test_node_builds_a_map_from_messages(ros_context, tmp_path):
         pose2d_from_msg,
         semantic_map_from_msgs,
     )
+    from semantic_nav.ros.mapping_conversions import odometry_to_msg, scan_to_msg
     from semantic_nav.ros.semantic_mapper import SemanticMapperNode
     from semantic_nav.semantic_map import MapLabels
     from semantic_perception.common.posterior import PlacePosterior
@@ -108,8 +77,8 @@ def test_node_builds_a_map_from_messages(ros_context, tmp_path):
         for i, p in enumerate(path):
             t = (i + 1) * 100_000_000
             pose = Pose2D(*p)
-            odom_pub.publish(_odom_msg(t, pose))
-            scan_pub.publish(_scan_msg(syn.simulate_scan(world, pose, t, beams=180,
+            odom_pub.publish(odometry_to_msg(t, pose))
+            scan_pub.publish(scan_to_msg(syn.simulate_scan(world, pose, t, beams=180,
                                                          range_max=15.0, rng=rng)))
             post_pub.publish(posterior_to_msg(syn.region_posterior(world, pose, OFFICE.names,
                                                                    t)))
@@ -117,15 +86,15 @@ def test_node_builds_a_map_from_messages(ros_context, tmp_path):
             spin_until(executor, lambda n=i: node.health.counts['scan'] > n
                        and node.health.counts['posterior'] > n, timeout_s=2.0)
         # bad input: mismatched intensities, a NaN-only scan, a posterior of other classes
-        bad = _scan_msg(syn.simulate_scan(world, Pose2D(*path[-1]), 10**10, beams=180))
+        bad = scan_to_msg(syn.simulate_scan(world, Pose2D(*path[-1]), 10**10, beams=180))
         bad.intensities = [1.0, 2.0]
         scan_pub.publish(bad)
-        nan_scan = _scan_msg(syn.simulate_scan(world, Pose2D(*path[-1]), 10**10 + 1,
+        nan_scan = scan_to_msg(syn.simulate_scan(world, Pose2D(*path[-1]), 10**10 + 1,
                                                beams=180))
         nan_scan.ranges = [math.nan] * 180
         scan_pub.publish(nan_scan)
         executor.spin_once(timeout_sec=0.05)
-        odom_pub.publish(_odom_msg(10**10 + 2, Pose2D(*path[-1])))
+        odom_pub.publish(odometry_to_msg(10**10 + 2, Pose2D(*path[-1])))
         post_pub.publish(posterior_to_msg(PlacePosterior(10**10, 'camera', ('a', 'b'),
                                                          np.array([0.5, 0.5]))))
 

@@ -57,3 +57,26 @@ def test_semantic_map_survives_the_topics():
     del layers['kitchen']
     with pytest.raises(MessageError, match='no layer received yet for: kitchen'):
         semantic_map_from_msgs(occupancy, layers, smap.labels)
+
+
+def test_scan_and_odometry_messages_round_trip():
+    from semantic_nav.mapping.scan import LaserScan2D
+    from semantic_nav.ros.mapping_conversions import (
+        odometry_from_msg,
+        odometry_to_msg,
+        scan_from_msg,
+        scan_to_msg,
+    )
+
+    ranges = np.array([1.0, math.nan, math.inf, 0.01, 7.5], np.float32)
+    scan = LaserScan2D(1_700_000_000_123_456_789, 'laser', -0.5, -0.25, 0.05, 8.0, ranges)
+    msg = scan_to_msg(scan)
+    assert msg.angle_max == pytest.approx(-0.5 - 4 * 0.25)   # clockwise scan
+    back = scan_from_msg(msg)
+    assert (back.stamp_ns, back.frame_id, back.angle_min, back.angle_increment) == (
+        scan.stamp_ns, 'laser', -0.5, -0.25)
+    np.testing.assert_array_equal(back.ranges, ranges)       # NaN and inf kept
+    odom = odometry_to_msg(42, Pose2D(1.0, -2.0, 3.0))
+    assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
+    stamp, pose = odometry_from_msg(odom)
+    assert stamp == 42 and pose.as_array() == pytest.approx([1.0, -2.0, 3.0])

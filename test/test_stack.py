@@ -11,7 +11,6 @@ import time
 import numpy as np
 import pytest
 from conftest import REPO_ROOT, _domain_id
-from test_mapping_node import _odom_msg, _scan_msg
 
 from semantic_nav.geometry import Pose2D
 from semantic_nav.mapping import synthetic as syn
@@ -59,6 +58,7 @@ def test_the_stack_maps_and_plans_from_its_own_robot_pose(stack_context):
     from std_msgs.msg import String
 
     from semantic_nav.ros.conversions import LATCHED_QOS, pose2d_from_msg
+    from semantic_nav.ros.mapping_conversions import odometry_to_msg, scan_to_msg
     from semantic_nav.ros.stack import NodeThreads, build_stack
     from semantic_perception.ros.conversions import ns_to_stamp
 
@@ -89,8 +89,8 @@ def test_the_stack_maps_and_plans_from_its_own_robot_pose(stack_context):
         for i, p in enumerate(path):
             t = (i + 1) * 100_000_000
             pose = Pose2D(*p)
-            odom_pub.publish(_odom_msg(t, pose))
-            scan_pub.publish(_scan_msg(syn.simulate_scan(world, pose, t, beams=180,
+            odom_pub.publish(odometry_to_msg(t, pose))
+            scan_pub.publish(scan_to_msg(syn.simulate_scan(world, pose, t, beams=180,
                                                          range_max=15.0, rng=rng)))
             likelihood = syn.region_posterior(world, pose, OFFICE.names, t)
             msg = JointState(name=list(OFFICE.names), position=likelihood.probabilities.tolist())

@@ -879,6 +879,11 @@ class SemanticMapper:
         poses = compose(est[self._scan_kf.view], self._scan_rel.view)
         return self._scan_stamps.view.copy(), poses
 
+    @property
+    def latest_odometry_stamp(self) -> int | None:
+        """Stamp [ns] of the newest odometry accepted (None before any)."""
+        return self._odom_stamps[-1] if self._odom_stamps else None
+
     def _map_from_corrected(self) -> Pose2D | None:
         """map ← the mapper's continuous odometry (raw odometry with the jump corrections
         applied; what the keyframes store), from the latest keyframe."""

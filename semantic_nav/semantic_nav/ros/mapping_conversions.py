@@ -8,6 +8,7 @@ stamps in nanoseconds and numpy arrays.
 
 from __future__ import annotations
 
+import array
 import math
 
 import numpy as np
@@ -38,6 +39,31 @@ def scan_from_msg(msg: LaserScan) -> LaserScan2D:
                                 msg.range_min, msg.range_max, msg.ranges, msg.intensities)
     except ScanError as exc:
         raise MessageError(str(exc)) from exc
+
+
+def scan_to_msg(scan: LaserScan2D) -> LaserScan:
+    """LaserScan2D -> ``sensor_msgs/LaserScan`` (the inverse of :func:`scan_from_msg`; for
+    simulators, tests and tools that publish scans)."""
+    msg = LaserScan()
+    msg.header.stamp = ns_to_stamp(scan.stamp_ns)
+    msg.header.frame_id = scan.frame_id
+    msg.angle_min = float(scan.angle_min)
+    msg.angle_increment = float(scan.angle_increment)
+    msg.angle_max = float(scan.angle_min + scan.angle_increment * (scan.size - 1))
+    msg.range_min, msg.range_max = float(scan.range_min), float(scan.range_max)
+    msg.ranges = array.array('f', np.ascontiguousarray(scan.ranges, np.float32).tobytes())
+    return msg
+
+
+def odometry_to_msg(stamp_ns: int, pose: Pose2D, frame_id: str = 'odom',
+                    child_frame_id: str = 'base_link') -> Odometry:
+    """A planar odometry pose -> ``nav_msgs/Odometry`` (no twist, no covariance)."""
+    msg = Odometry()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose = pose2d_to_msg(pose)
+    return msg
 
 
 def odometry_from_msg(msg: Odometry) -> tuple[int, Pose2D]:
@@ -73,14 +99,15 @@ def robot_pose_to_msg(robot: RobotPose, map_frame: str) -> PoseWithCovarianceSta
     return msg
 
 
-def map_to_odom_msg(robot: RobotPose, map_frame: str, odom_frame: str) -> TransformStamped:
+def map_to_odom_msg(stamp_ns: int, map_from_odom: Pose2D, map_frame: str,
+                    odom_frame: str) -> TransformStamped:
     """The correction map ← odom as ``TransformStamped`` (header map, child odom): what a
     SLAM node would broadcast on ``/tf``; tf2_msgs is not available here, so it is a topic."""
     msg = TransformStamped()
-    msg.header.stamp = ns_to_stamp(robot.stamp_ns)
+    msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = map_frame
     msg.child_frame_id = odom_frame
-    t = robot.map_from_odom
+    t = map_from_odom
     msg.transform.translation.x, msg.transform.translation.y = float(t.x), float(t.y)
     qx, qy, qz, qw = quaternion_from_yaw(t.theta)
     q = msg.transform.rotation

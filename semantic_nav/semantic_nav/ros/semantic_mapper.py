@@ -199,18 +199,19 @@ class SemanticMapperNode(Node):
         """Publish ``semantic_map/robot_pose`` when ``robot_pose_period`` of odometry time has
         passed since the last one (or ``force``), and ``map_to_odom`` when the correction
         changed; True if a pose went out."""
-        robot = self.mapper.robot_pose()
-        if robot is None:
+        t = self.mapper.map_from_odom()
+        stamp = self.mapper.latest_odometry_stamp
+        if t is None or stamp is None:
             return False
         frames = self.mapper.config.frames
-        t = robot.map_from_odom
         if self._map_to_odom_sent != (t.x, t.y, t.theta):
             self._map_to_odom_sent = (t.x, t.y, t.theta)
-            self._map_to_odom_pub.publish(map_to_odom_msg(robot, frames.map, frames.odom))
+            self._map_to_odom_pub.publish(map_to_odom_msg(stamp, t, frames.map, frames.odom))
         last = self._robot_pose_stamp
         if not force and last is not None and \
-                robot.stamp_ns - last < self.params['robot_pose_period'] * 1e9:
-            return False
+                stamp - last < self.params['robot_pose_period'] * 1e9:
+            return False    # throttled before the covariance is propagated
+        robot = self.mapper.robot_pose()
         self._robot_pose_stamp = robot.stamp_ns
         self._robot_pose_pub.publish(robot_pose_to_msg(robot, frames.map))
         return True
