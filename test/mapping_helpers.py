@@ -64,3 +64,18 @@ def observe(mapper: SemanticMapper, stamp_ns: int, the_scan: LaserScan2D,
 def cell(smap, x: float, y: float) -> tuple[int, int]:
     rows, cols = smap.geometry.world_to_cell(x, y)
     return int(rows), int(cols)
+
+
+def synthetic_drive(world, path, names: tuple[str, ...], beams: int = 180,
+                    range_max: float = 15.0, seed: int = 0):
+    """(index, stamp_ns, true pose, scan, region posterior) along ``path`` at 10 Hz: what the
+    node and stack tests publish as odometry, LaserScan and place messages."""
+    from semantic_nav.mapping import synthetic as syn
+
+    rng = np.random.default_rng(seed)
+    for i, p in enumerate(path):
+        t = (i + 1) * 100_000_000
+        pose = Pose2D(*p)
+        yield (i, t, pose, syn.simulate_scan(world, pose, t, beams=beams, range_max=range_max,
+                                             rng=rng),
+               syn.region_posterior(world, pose, names, t))

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from conftest import spin_until
+from mapping_helpers import synthetic_drive
 
 from semantic_nav.geometry import Pose2D
 from semantic_nav.mapping import synthetic as syn
@@ -73,15 +74,10 @@ def test_node_builds_a_map_from_messages(ros_context, tmp_path):
     try:
         assert spin_until(executor, lambda: scan_pub.get_subscription_count() > 0
                           and post_pub.get_subscription_count() > 0)
-        rng = np.random.default_rng(0)
-        for i, p in enumerate(path):
-            t = (i + 1) * 100_000_000
-            pose = Pose2D(*p)
+        for i, t, pose, scan, posterior in synthetic_drive(world, path, OFFICE.names):
             odom_pub.publish(odometry_to_msg(t, pose))
-            scan_pub.publish(scan_to_msg(syn.simulate_scan(world, pose, t, beams=180,
-                                                         range_max=15.0, rng=rng)))
-            post_pub.publish(posterior_to_msg(syn.region_posterior(world, pose, OFFICE.names,
-                                                                   t)))
+            scan_pub.publish(scan_to_msg(scan))
+            post_pub.publish(posterior_to_msg(posterior))
             # the scan topic is best effort (sensor QoS): let each scan arrive before the next
             spin_until(executor, lambda n=i: node.health.counts['scan'] > n
                        and node.health.counts['posterior'] > n, timeout_s=2.0)

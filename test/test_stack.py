@@ -11,8 +11,8 @@ import time
 import numpy as np
 import pytest
 from conftest import REPO_ROOT, _domain_id
+from mapping_helpers import synthetic_drive
 
-from semantic_nav.geometry import Pose2D
 from semantic_nav.mapping import synthetic as syn
 from semantic_perception.common.labels import load_label_set
 
@@ -85,14 +85,9 @@ def test_the_stack_maps_and_plans_from_its_own_robot_pose(stack_context):
     try:
         assert wait_for(lambda: scan_pub.get_subscription_count() > 0
                         and likelihood_pub.get_subscription_count() > 0)
-        rng = np.random.default_rng(0)
-        for i, p in enumerate(path):
-            t = (i + 1) * 100_000_000
-            pose = Pose2D(*p)
+        for i, t, pose, scan, likelihood in synthetic_drive(world, path, OFFICE.names):
             odom_pub.publish(odometry_to_msg(t, pose))
-            scan_pub.publish(scan_to_msg(syn.simulate_scan(world, pose, t, beams=180,
-                                                         range_max=15.0, rng=rng)))
-            likelihood = syn.region_posterior(world, pose, OFFICE.names, t)
+            scan_pub.publish(scan_to_msg(scan))
             msg = JointState(name=list(OFFICE.names), position=likelihood.probabilities.tolist())
             msg.header.stamp = ns_to_stamp(t)
             msg.header.frame_id = 'camera'
