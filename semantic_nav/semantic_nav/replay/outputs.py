@@ -9,15 +9,15 @@ import numpy as np
 import yaml
 
 from semantic_nav.replay.config import ReplayConfig
-from semantic_nav.replay.pipeline import (
+from semantic_nav.replay.plots import timeline
+from semantic_nav.replay.report import Report
+from semantic_nav.replay.result import (
     PlanOutcome,
     ReplayResult,
     evaluate,
     first_pose,
     plan_times,
 )
-from semantic_nav.replay.plots import timeline
-from semantic_nav.replay.report import Report
 from semantic_perception.common.atomic import atomic_write_text
 
 

@@ -11,28 +11,19 @@ outputs that look complete. Nothing in the outputs depends on the wall clock.
 
 from __future__ import annotations
 
-import datetime as dt
-from collections import Counter
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from semantic_nav.geometry import Pose2D
 from semantic_nav.mapping.config import load_mapping_config
 from semantic_nav.mapping.mapper import InputRejected, SemanticMapper
 from semantic_nav.replay import convert
 from semantic_nav.replay.bag_source import BagError, BagSource
 from semantic_nav.replay.config import ReplayConfig
-from semantic_nav.replay.evaluation import (
-    AccuracyTable,
-    AreaAccuracy,
-    FrameLabels,
-    accuracy_table,
-    attach_truth,
-    map_area_accuracy,
-)
-from semantic_nav.replay.laser_odometry import LaserOdometry, LaserOdometryStats
+from semantic_nav.replay.evaluation import FrameLabels
+from semantic_nav.replay.laser_odometry import LaserOdometry
+from semantic_nav.replay.outputs import write_outputs
+from semantic_nav.replay.result import ReplayResult, ground_truth_dir
 from semantic_nav.tf_odometry import TfOdometry
 from semantic_nav.transforms import TransformBuffer
 from semantic_perception.common.atomic import atomic_directory
@@ -41,47 +32,9 @@ from semantic_perception.common.posterior import PlacePosterior, PosteriorError
 from semantic_perception.common.progress import Progress
 from semantic_perception.likelihood_filter import LikelihoodFilter
 
-NS = 1_000_000_000
-
 
 class ReplayError(ValueError):
     """The replay cannot run (bad bag, missing topics, inconsistent configuration)."""
-
-
-@dataclass
-class PlanOutcome:
-    time: str
-    when: dt.datetime
-    plan: object | None = None
-    error: str = ''
-
-
-@dataclass
-class ReplayResult:
-    out: Path
-    bag: Path
-    labels: LabelSet
-    posterior_source: str
-    odometry_source: str
-    messages: Counter = field(default_factory=Counter)
-    rejected: Counter = field(default_factory=Counter)
-    frames: list[FrameLabels] = field(default_factory=list)
-    accuracy: AccuracyTable | None = None
-    area: AreaAccuracy | None = None
-    plans: list[PlanOutcome] = field(default_factory=list)
-    start_ns: int = 0
-    end_ns: int = 0
-    keyframes: int = 0
-    loop_closures: int = 0
-    laser_odometry: LaserOdometryStats | None = None
-    notes: list[str] = field(default_factory=list)
-    files: dict[str, str] = field(default_factory=dict)
-    world: str = ''
-    mapper: object = None
-
-    @property
-    def duration_s(self) -> float:
-        return (self.end_ns - self.start_ns) / NS
 
 
 def _check_before_replay(config: ReplayConfig, labels: LabelSet) -> None:
@@ -97,24 +50,12 @@ def _check_before_replay(config: ReplayConfig, labels: LabelSet) -> None:
         raise ReplayError(f'plans.goal {goal!r} in {config.path} is neither a class of domain '
                           f'{labels.domain!r} ({", ".join(labels.names)}), a region name '
                           f'(<class>_<n>, e.g. {labels.names[0]}_1) nor [x, y]')
-    truth = _ground_truth_dir(Path('.'), config.ground_truth, config)
+    truth = ground_truth_dir(Path('.'), config.ground_truth, config)
     if config.ground_truth not in ('', 'auto') and (truth is None or not (
             truth / 'places.csv').is_file()):
         raise ReplayError(f'ground truth directory {config.ground_truth!r} has no places.csv')
     if config.weights and not config.resolve(config.weights).is_file():
         raise ReplayError(f'weights file {config.resolve(config.weights)} not found')
-
-
-def _ground_truth_dir(bag: Path, setting: str, config: ReplayConfig | None = None
-                      ) -> Path | None:
-    if setting == '':
-        return None
-    if setting != 'auto':
-        return config.resolve(setting) if config is not None else Path(setting)
-    for candidate in (bag.parent / 'ground_truth', bag / 'ground_truth'):
-        if (candidate / 'places.csv').is_file():
-            return candidate
-    return None
 
 
 class _PosteriorStage:
@@ -229,8 +170,6 @@ def _has_weights(config: ReplayConfig) -> bool:
 def replay(bag: str | Path, out: str | Path, config: ReplayConfig,
            progress: bool | None = None) -> ReplayResult:
     """Replay ``bag`` into ``out`` (replaced on success). Raises ReplayError / BagError."""
-    from semantic_nav.replay.outputs import write_outputs
-
     bag, out = Path(bag), Path(out)
     labels = load_label_set(domain=config.domain or None)
     mapping_config = load_mapping_config(config.resolve(config.mapping_config))
@@ -403,41 +342,3 @@ def _run(source: BagSource, found: dict, config: ReplayConfig, labels: LabelSet,
     for kind, n in mapper.stats.rejected.items():
         result.rejected[kind] += n
     result.mapper = mapper  # the outputs stage saves it
-
-
-def plan_times(result: ReplayResult, times: tuple[str, ...], zone) -> list[dt.datetime]:
-    """The configured local times of day on the recording's first day (schedule time zone)."""
-    first = dt.datetime.fromtimestamp(result.start_ns / NS, tz=zone).date()
-    out = []
-    for text in times:
-        parts = [int(p) for p in text.split(':')]
-        out.append(dt.datetime(first.year, first.month, first.day, parts[0], parts[1],
-                               parts[2] if len(parts) > 2 else 0, tzinfo=zone))
-    return out
-
-
-def evaluate(result: ReplayResult, smap, config: ReplayConfig) -> None:
-    """Attach ground truth (when present) and compute the accuracy tables."""
-    from semantic_nav.ground_truth import GroundTruthError, load_ground_truth
-
-    truth_dir = _ground_truth_dir(result.bag, config.ground_truth, config)
-    if truth_dir is None:
-        return
-    try:
-        truth = load_ground_truth(truth_dir)
-    except GroundTruthError as exc:
-        result.notes.append(f'ground truth not used: {exc}')
-        return
-    unknown = sorted(set(truth.labels) - set(result.labels.names))
-    if unknown:
-        result.notes.append(f'ground truth names classes the label set lacks: {unknown}')
-    result.frames = attach_truth(result.frames, truth, int(config.truth_tolerance_s * NS))
-    if any(f.truth is not None for f in result.frames):
-        result.accuracy = accuracy_table(result.frames)
-    if truth.floor_plan is not None:
-        result.area = map_area_accuracy(smap, truth.floor_plan)
-
-
-def first_pose(mapper) -> Pose2D | None:
-    stamps, poses = mapper.scan_trajectory()
-    return Pose2D(*poses[0]) if len(stamps) else None
