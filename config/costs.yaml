@@ -27,8 +27,13 @@ costmap:
 
 # A goal by label ("kitchen": the nearest one) goes only to connected areas of that label of
 # at least this size [m²]; a few misclassified cells are not a kitchen.
+#
+# On a map with a room layer (docs/rooms.md), a goal by room name ("office_3") or by label
+# ("kitchen": the room labelled kitchen that is cheapest to reach) ends at the room's target:
+# `centre` (its deepest cell) or `door` (inside the room, next to its cheapest door).
 goals:
   min_area: 2.0
+  room_target: centre
 
 profiles:
   working_hours:
@@ -42,6 +47,7 @@ profiles:
     other_labels: 1.0     # classes of the map not listed above
     unlabelled: 1.5       # free cells no class is confident about
     unknown: lethal       # cells never observed
+    by_room: true         # on a map with rooms, a whole office costs the office factor
   lunch:
     description: Working hours, and the kitchen is busy.
     labels:
@@ -52,6 +58,7 @@ profiles:
       corridor: 1.0
     unlabelled: 1.5
     unknown: lethal
+    by_room: true
   night:
     description: Nobody is disturbed; the shortest path is best.
     labels: {}

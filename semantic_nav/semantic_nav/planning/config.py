@@ -40,7 +40,9 @@ LETHAL = math.inf
 _LETHAL_WORD = 'lethal'
 _TOP_KEYS = ('version', 'domain', 'robot_radius', 'inflation', 'costmap', 'goals', 'profiles',
              'schedule')
-_PROFILE_KEYS = ('description', 'labels', 'other_labels', 'unlabelled', 'unknown')
+_PROFILE_KEYS = ('description', 'labels', 'other_labels', 'unlabelled', 'unknown', 'by_room')
+ROOM_TARGETS = ('centre', 'door')
+"""Where a room goal ends: the room's deepest cell, or inside it next to its nearest door."""
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,10 @@ class CostProfile:
     unknown: float = LETHAL
     """Factor of cells never observed (occupancy unknown)."""
     description: str = ''
+    by_room: bool = False
+    """Cost free cells by the label of the room they lie in (a whole office costs the office
+    factor) where the map has a room layer and the room is labelled; elsewhere by the cell's
+    own label."""
 
     def __post_init__(self):
         object.__setattr__(self, 'labels', MappingProxyType(dict(self.labels)))
@@ -128,6 +134,8 @@ class CostConfig:
     goal_min_area: float = 2.0
     """A label goal ("nearest kitchen") goes to connected areas of the label at least this
     large [m²]: a few misclassified cells (a door seen from the corridor) are not a kitchen."""
+    room_target: str = 'centre'
+    """Where a goal by room, or by label on a map with rooms, ends (:data:`ROOM_TARGETS`)."""
     source: str = ''
 
     def __post_init__(self):
@@ -138,6 +146,9 @@ class CostConfig:
                 raise ValueError(f'schedule rule names unknown profile {rule.profile!r}')
         if self.schedule.default not in names:
             raise ValueError(f'schedule default {self.schedule.default!r} is not a profile')
+        if self.room_target not in ROOM_TARGETS:
+            raise ValueError(f'room_target must be one of {ROOM_TARGETS}, got '
+                             f'{self.room_target!r}')
         if not self.mask_max_factor > 1.0:
             raise ValueError(f'mask_max_factor must be > 1, got {self.mask_max_factor}')
 
@@ -183,7 +194,8 @@ def _parse_profile(name: str, node: ConfigNode, labels: LabelSet | None) -> Cost
                        other_labels=_factor(node, 'other_labels', 1.0),
                        unlabelled=_factor(node, 'unlabelled', 1.0),
                        unknown=_factor(node, 'unknown', LETHAL),
-                       description=node.get_str('description', ''))
+                       description=node.get_str('description', ''),
+                       by_room=node.get_bool('by_room', False))
 
 
 def _time(node: ConfigNode, key: str) -> int:
@@ -258,8 +270,9 @@ def parse_cost_config(root: ConfigNode, labels: LabelSet | None = None) -> CostC
     costmap_node.reject_unknown(('max_factor',))
     mask_max = costmap_node.get_float('max_factor', 20.0, min=1.0, min_inclusive=False)
     goals_node = root.mapping('goals', required=False) or ConfigNode({}, root.source, 'goals')
-    goals_node.reject_unknown(('min_area',))
+    goals_node.reject_unknown(('min_area', 'room_target'))
     goal_min_area = goals_node.get_float('min_area', 2.0, min=0.0, max=1e6)
+    room_target = goals_node.get_str('room_target', 'centre', choices=ROOM_TARGETS)
 
     profile_nodes = root.mapping('profiles')
     profiles = {name: _parse_profile(name, node, labels)
@@ -284,7 +297,7 @@ def parse_cost_config(root: ConfigNode, labels: LabelSet | None = None) -> CostC
     return CostConfig(domain=labels.domain, profiles=profiles,
                       schedule=Schedule(zone, default, rules), inflation=inflation,
                       mask_max_factor=mask_max, goal_min_area=goal_min_area,
-                      source=root.source)
+                      room_target=room_target, source=root.source)
 
 
 def load_cost_config(path: str | os.PathLike | None = None,

@@ -11,6 +11,11 @@ free, labelled class k     ``profile.factor(k)`` (``other_labels`` for classes i
 free, no confident label   ``profile.unlabelled``
 =========================  ===============================================================
 
+With a room layer (:mod:`semantic_nav.rooms.layer`) and a profile with ``by_room``, "labelled
+class k" means the label of the room the free cell lies in (the whole office costs the office
+factor, not only the cells that happened to be labelled office); cells outside every room and
+in unlabelled rooms keep their own label.
+
 and inside the inflation band (``robot_radius`` < d ≤ ``inflation.radius``) the penalty
 ``max_penalty · exp(−cost_scaling_factor · (d − robot_radius))`` is added to finite factors.
 Only occupied cells are inflated (like Nav2's inflation layer, which inflates lethal cells, not
@@ -78,6 +83,28 @@ class MapLayers:
     obstacle_distance: np.ndarray
     """(H, W) float64 [m] from each cell centre to the nearest occupied cell centre
     (inf when the map has no occupied cell)."""
+    room_labels: np.ndarray | None = None
+    """(H, W) int16 class index of each cell's room (-1 outside rooms and in unlabelled
+    ones), None without a room layer; used by profiles with ``by_room``."""
+
+    def with_rooms(self, room_labels: np.ndarray | None) -> MapLayers:
+        """These layers with a room layer's class grid
+        (:meth:`~semantic_nav.rooms.layer.RoomLayer.class_grid`)."""
+        if room_labels is not None:
+            room_labels = np.asarray(room_labels, dtype=np.int16)
+            if room_labels.shape != self.labels.shape:
+                raise ValueError(f'room labels are {room_labels.shape}, the map '
+                                 f'{self.labels.shape}')
+            room_labels = room_labels.copy()
+            room_labels.setflags(write=False)
+        return replace(self, room_labels=room_labels)
+
+    def profile_labels(self, profile: CostProfile) -> np.ndarray:
+        """(H, W) int16 the labels ``profile`` costs by: the room labels where it is
+        ``by_room`` and a room is labelled, else the cells' own."""
+        if not profile.by_room or self.room_labels is None:
+            return self.labels
+        return np.where(self.room_labels != UNKNOWN, self.room_labels, self.labels)
 
     @staticmethod
     def from_map(smap: SemanticMap) -> MapLayers:
@@ -127,7 +154,8 @@ class CostGrid:
                     f'{self.inflation.robot_radius:g} m')
         if state == OCCUPANCY_UNKNOWN:
             return f'unknown space (lethal in profile {self.profile!r})'
-        label = self.layers.labels[row, col]
+        label = self.layers.labels[row, col] if self.cost_profile is None else \
+            self.layers.profile_labels(self.cost_profile)[row, col]
         if label != UNKNOWN:
             return f'labelled {self.layers.class_names[label]!r} (lethal in profile ' \
                    f'{self.profile!r})'
@@ -138,7 +166,7 @@ def cost_factors(layers: MapLayers, profile: CostProfile, inflation: Inflation) 
     """(H, W) float64 cost factors of ``layers`` under ``profile`` (see module doc)."""
     lookup = np.append(profile.class_factors(layers.class_names), profile.unlabelled)
     # label -1 (no confident class) indexes the appended last entry
-    factors = lookup[layers.labels.astype(np.intp)]
+    factors = lookup[layers.profile_labels(profile).astype(np.intp)]
     factors[layers.state == OCCUPANCY_UNKNOWN] = profile.unknown
     finite = np.isfinite(factors)
     penalty = inflation.penalty(layers.obstacle_distance)

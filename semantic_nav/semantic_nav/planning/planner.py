@@ -13,6 +13,18 @@ Goals:
 * a region name (``office_2``, see :mod:`~semantic_nav.planning.regions`): the region's anchor,
   the cell deepest inside it.
 
+With a room layer (``rooms=``, :mod:`semantic_nav.rooms.layer`) names are rooms first:
+
+* a room name (``office_3``): that room, reached at its *target* — its deepest cell (``centre``,
+  the default) or, with ``goals.room_target: door`` in costs.yaml, the room's cell next to the
+  middle of its cheapest-to-reach door;
+* a place label (``kitchen``): "the nearest kitchen" is the room labelled kitchen (of at least
+  ``goals.min_area``) whose target costs least to reach, one multi-source search over the
+  targets of all of them;
+* other names fall back to the cell regions above.
+
+If a room's target cell is lethal in the profile, its deepest enterable cell is used instead.
+
 A start cell the robot cannot be in — closer than the robot radius to an obstacle, in a lethal
 label or unknown space, as happens when it was pushed against a wall or the map changed under
 it — is escaped instead of refused (with ``escape_start``): the cells of that lethal patch get
@@ -26,6 +38,7 @@ import math
 from dataclasses import dataclass, field
 from datetime import datetime
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import ndimage
@@ -50,6 +63,9 @@ from semantic_nav.planning.goals import Goal, NamedGoal, PointGoal, parse_goal
 from semantic_nav.planning.regions import Region, region_labels
 from semantic_nav.planning.smoothing import resample, smooth_cells
 from semantic_nav.semantic_map import OCCUPANCY_OCCUPIED, SemanticMap
+
+if TYPE_CHECKING:
+    from semantic_nav.rooms.layer import LabelledRoom, RoomLayer
 
 ESCAPE_FACTOR = 1000.0
 """Cost factor of the lethal (but not occupied) patch a start cell is escaped from."""
@@ -100,6 +116,8 @@ class Plan:
     goal: Goal
     goal_label: str | None = None
     """For label and region goals, the class of the cell reached."""
+    goal_room: str | None = None
+    """For goals resolved on a room layer, the name of the room reached."""
     goal_theta: float | None = None
     escaped: bool = False
     """The start cell was lethal and the path first leaves that patch."""
@@ -125,6 +143,8 @@ class Plan:
         goal = self.goal.name if isinstance(self.goal, NamedGoal) else \
             f'({self.goal.x:g}, {self.goal.y:g})'
         reached = f' -> {self.goal_label} at cell {self.goal_cell}' if self.goal_label else ''
+        if self.goal_room:
+            reached = f' -> room {self.goal_room} at cell {self.goal_cell}'
         return (f'profile {self.profile}: cost {self.cost:.2f}, length {self.length:.2f} m, '
                 f'{len(self.points)} poses, goal {goal}{reached}'
                 + (' (escaped a lethal start cell)' if self.escaped else ''))
@@ -136,11 +156,13 @@ class SemanticPlanner:
     ``smooth``: straighten the optimal grid path (never through dearer cells, never at a
     higher cost; see :mod:`~semantic_nav.planning.smoothing`). ``escape_start``: plan out of
     a lethal, unoccupied start patch instead of refusing (module doc). ``min_region_cells``:
-    smaller label components are not regions.
+    smaller label components are not regions. ``rooms``: the map's room layer (room goals and
+    the ``by_room`` profiles; module doc), None for a map without one.
     """
 
     def __init__(self, smap: SemanticMap, config: CostConfig, *, smooth: bool = True,
-                 escape_start: bool = True, min_region_cells: int = 4):
+                 escape_start: bool = True, min_region_cells: int = 4,
+                 rooms: RoomLayer | None = None):
         if smap.geometry.width == 0 or smap.geometry.height == 0:
             raise PlanningError(f'the map is empty ({smap.geometry.width}×'
                                 f'{smap.geometry.height} cells)', 'no_map')
@@ -150,6 +172,11 @@ class SemanticPlanner:
         self.escape_start = escape_start
         self.min_region_cells = min_region_cells
         self.layers = MapLayers.from_map(smap)
+        if rooms is not None:
+            if not rooms.geometry.same_grid(smap.geometry):
+                raise PlanningError('the room layer is not on the map\'s grid', 'no_map')
+            self.layers = self.layers.with_rooms(rooms.class_grid())
+        self.rooms = rooms
         self._grids: dict[str, CostGrid] = {}
 
     # -- costs --------------------------------------------------------------------------------
@@ -221,6 +248,7 @@ class SemanticPlanner:
 
         goal_label = None
         goal_theta = None
+        goal_room = None
         if isinstance(goal, PointGoal):
             g_cell = self._cell(goal.x, goal.y, 'goal')
             if not np.isfinite(grid.factors[g_cell]):
@@ -231,10 +259,20 @@ class SemanticPlanner:
             end = (goal.x, goal.y)
             goal_theta = goal.theta
         else:
-            targets, goal_label, end_hint = self._named_targets(goal.name, grid)
+            room_goal = self._room_targets(goal.name, grid) if self.rooms is not None else None
+            if room_goal is not None:
+                targets, goal_label = room_goal
+                end_hint = None
+            else:
+                targets, goal_label, end_hint = self._named_targets(goal.name, grid)
             result = self._search(lambda: nearest_search(factors, s_cell, targets), grid,
                                   goal.name, (sx, sy))
             end = end_hint
+            if room_goal is not None:
+                reached = self.rooms.room_ids[int(result.path[-1, 0]), int(result.path[-1, 1])]
+                room = self.rooms.by_id(int(reached))
+                goal_room = room.name if room is not None else None
+                goal_label = room.label if room is not None and room.label else goal_label
         cells = result.path
         g_cell = (int(cells[-1, 0]), int(cells[-1, 1]))
         if end is None:
@@ -248,7 +286,8 @@ class SemanticPlanner:
         return Plan(profile=profile, cells=cells, vertices=vertices, points=points,
                     cost=result.cost * res,
                     length=length, goal_cell=g_cell, goal=goal, goal_label=goal_label,
-                    goal_theta=goal_theta, escaped=escaped, expanded=result.expanded,
+                    goal_room=goal_room, goal_theta=goal_theta, escaped=escaped,
+                    expanded=result.expanded,
                     frame_id=self.map.geometry.frame_id, when=when_dt)
 
     def _cell(self, x: float, y: float, what: str) -> tuple[int, int]:
@@ -327,6 +366,53 @@ class SemanticPlanner:
         target = np.zeros_like(inside)
         target[np.unravel_index(np.argmax(depth), depth.shape)] = True
         return target, region.label, None
+
+    def _room_targets(self, name: str, grid: CostGrid) -> tuple[np.ndarray, str] | None:
+        """(target mask, class or room name) of a room name or a place label on the room
+        layer; None when ``name`` is neither (cell regions then)."""
+        rooms = self.rooms
+        room = rooms.room(name)
+        if room is not None:
+            chosen = [room]
+        elif name in self.map.labels.names:
+            labelled = rooms.labelled(name)
+            chosen = [r for r in labelled if r.area_m2 >= self.config.goal_min_area]
+            if not chosen:
+                listing = ', '.join(f'{r.name} ({r.label or "unlabelled"})'
+                                    for r in rooms.rooms[:12]) or 'none'
+                raise PlanningError(f'no room of the map is labelled {name!r} yet'
+                                    + (f' with at least {self.config.goal_min_area:g} m²'
+                                       if labelled else '') + f' (rooms: {listing})',
+                                    'label_not_in_map')
+        else:
+            return None
+        targets = np.zeros(grid.factors.shape, bool)
+        for r in chosen:
+            for cell in self._room_goal_cells(r, grid):
+                targets[cell] = True
+        if not targets.any():
+            what = f'room {name!r}' if room is not None else f'every {name!r} room'
+            raise PlanningError(f'{what} has no cell the robot can enter in profile '
+                                f'{grid.profile!r}', 'goal_blocked')
+        return targets, room.label if room is not None else name
+
+    def _room_goal_cells(self, room: LabelledRoom, grid: CostGrid) -> list[tuple[int, int]]:
+        """The target cells of one room (module doc), [] if the robot cannot enter it."""
+        enterable = np.isfinite(grid.factors)
+        cells = []
+        if self.config.room_target == 'door':
+            doors = [d for d in self.rooms.doors if d.id in room.doors]
+            cells = [c for c in (self.rooms.door_cell(d, room.id) for d in doors)
+                     if c is not None and enterable[c]]
+        if not cells and enterable[room.anchor_cell]:
+            cells = [room.anchor_cell]
+        if not cells:
+            usable = (self.rooms.room_ids == room.id) & enterable
+            if usable.any():
+                depth = ndimage.distance_transform_edt(usable)
+                best = np.unravel_index(np.argmax(depth), depth.shape)
+                cells = [(int(best[0]), int(best[1]))]
+        return cells
 
     def _search(self, run, grid: CostGrid, goal_text: str, start_xy) -> SearchResult:
         try:
