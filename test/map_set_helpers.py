@@ -60,9 +60,10 @@ class FakeMapper:
         return stamps, poses
 
 
-def save_forever(base: str, first_version: int, progress) -> None:
+def save_forever(base: str, first_version: int, progress, flat_first: bool = True) -> None:
     """Save versions ``first_version``, ``+1``, ... of the set at ``base`` until killed;
-    ``progress`` (3 shared ints): ready, saves started, saves completed."""
+    ``progress`` (3 shared ints): ready, saves started, saves completed; ``flat_first`` as in
+    :func:`semantic_nav.mapping.outputs.save_mapping`."""
     import multiprocessing
 
     from semantic_nav.mapping.outputs import save_mapping
@@ -77,6 +78,6 @@ def save_forever(base: str, first_version: int, progress) -> None:
         if k % VERSIONS not in mappers:
             mappers[k % VERSIONS] = FakeMapper(first_version + k)
         progress[1] = k + 1
-        save_mapping(mappers[k % VERSIONS], base)
+        save_mapping(mappers[k % VERSIONS], base, flat_first=flat_first)
         progress[2] = k + 1
         k += 1

@@ -208,12 +208,12 @@ class Saver:
     """A process that saves the set at ``base`` in a loop (:func:`save_forever`), forked from a
     server that has imported everything, so that a round costs no interpreter start."""
 
-    def __init__(self, base: Path, first_version: int):
+    def __init__(self, base: Path, first_version: int, flat_first: bool = True):
         ctx = multiprocessing.get_context('forkserver')
         ctx.set_forkserver_preload(['map_set_helpers', 'semantic_nav.mapping.outputs', 'cv2'])
         self.progress = ctx.Array('i', 3, lock=False)
         self.process = ctx.Process(target=save_forever, daemon=True,
-                                   args=(str(base), first_version, self.progress))
+                                   args=(str(base), first_version, self.progress, flat_first))
         self.process.start()
         deadline = time.monotonic() + 60
         while not self.progress[0]:
@@ -291,6 +291,62 @@ def test_kill_9_at_random_moments_never_mixes_or_loses_the_set(tmp_path):
     assert fingerprint(base.parent, 'm') == refs[(current + 1) % VERSIONS]
 
 
+@pytest.mark.slow
+def test_kill_9_during_a_first_save_leaves_no_set_or_the_whole_set(tmp_path):
+    """The node's saves (``flat_first=False``) write a generation even the first time: a kill
+    at a seeded random moment of the first save of a set into an empty directory leaves
+    either no file of the set or a complete set, 12 times; the next save cleans up."""
+    rng = np.random.default_rng(20261217)
+    refs = {v: fingerprint_of_flat(tmp_path / f'ref{v}', v, shape=SHAPE) for v in range(VERSIONS)}
+    base = tmp_path / 'set' / 'm'
+    saver = Saver(base, 1, flat_first=False)
+    t0 = time.monotonic()
+    while saver.progress[2] == 0:
+        time.sleep(0.001)
+    window_s = 2.0 * (time.monotonic() - t0)   # the first save and part of the second
+    saver.kill()
+    outcomes: Counter[str] = Counter()
+    for round_ in range(12):
+        shutil.rmtree(base.parent)
+        saver = Saver(base, 1, flat_first=False)
+        time.sleep(rng.uniform(0.0, window_s))
+        started, done = saver.kill()
+        visible = [f'm{s}' for s in MAP_SET_SUFFIXES if (base.parent / f'm{s}').exists()]
+        if not visible:
+            assert done == 0, f'round {round_}: {done} saves completed but no file shows'
+            outcomes['no set'] += 1
+            continue
+        # saves write versions 1, 2, ...: the set is the last complete one or the one after
+        got = fingerprint(base.parent, 'm')
+        candidates = {done % VERSIONS, (done + 1) % VERSIONS} if started > done else \
+            {done % VERSIONS}
+        if done == 0:
+            candidates.discard(0)
+        assert any(got == refs[v] for v in candidates), (
+            f'round {round_}: after {done} complete saves part of a set is visible: '
+            f'{visible}; {got.get("error", got)}; {_layout(base.parent)}')
+        outcomes['whole set'] += 1
+    print(f'\nkill -9 in a first save, 12 kills within {window_s:.2f} s: {dict(outcomes)}')
+    save_mapping(FakeMapper(1), base, flat_first=False)
+    top, names = _layout(base.parent)
+    assert top == sorted([f'm{s}' for s in MAP_SET_SUFFIXES] + ['m.map'])
+    assert not any(n.startswith('.') for n in names) and names[-1] == 'current'
+    assert fingerprint(base.parent, 'm') == refs[1]
+
+
+def test_a_first_save_as_a_generation(tmp_path):
+    """flat_first=False (the node): the first save is already a generation behind links."""
+    save_mapping(FakeMapper(0, SMALL), tmp_path / 'm', flat_first=False)
+    top, store = _layout(tmp_path)
+    assert top == sorted([f'm{s}' for s in MAP_SET_SUFFIXES] + ['m.map'])
+    assert store == ['000001', 'current']
+    assert all((tmp_path / f'm{s}').is_symlink() for s in MAP_SET_SUFFIXES)
+    assert fingerprint(tmp_path, 'm') == fingerprint_of_flat(tmp_path / 'ref', 0)
+    save_mapping(FakeMapper(1, SMALL), tmp_path / 'm', flat_first=False)
+    assert _layout(tmp_path)[1] == ['000001', '000002', 'current']
+    assert fingerprint(tmp_path, 'm') == fingerprint_of_flat(tmp_path / 'ref1', 1)
+
+
 # -- save_path safety ------------------------------------------------------------------------
 
 def test_check_save_path(tmp_path, monkeypatch):
@@ -361,8 +417,8 @@ def test_save_map_service_refuses_paths_outside_the_save_directory(ros_context, 
             reply = call(save, Trigger.Request())
             assert not reply.success and problem in reply.message, reply.message  # ...not use
         assert os.listdir(tmp_path / 'outside') == []
-        assert sorted(os.listdir(tmp_path / 'maps')) == sorted(
-            f'office{s}' for s in MAP_SET_SUFFIXES)
+        assert sorted(os.listdir(tmp_path / 'maps')) == sorted(   # the node's first save: a
+            [f'office{s}' for s in MAP_SET_SUFFIXES] + ['office.map'])   # generation already
         assert not set_param('save_directory', '/').successful   # read-only
         # the node keeps going: a path inside saves
         assert set_param('save_path', str(tmp_path / 'maps' / 'floor2' / 'lab')).successful

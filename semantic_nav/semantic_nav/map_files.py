@@ -13,13 +13,14 @@ A saved semantic map ``DIR/NAME`` is these files (a mapping session adds three m
   metadata. :func:`load_semantic_map` checks every field, the array shapes and the hash.
 
 The set is saved atomically as a whole (:func:`semantic_perception.common.atomic.atomic_file_set`):
-the first save of ``DIR/NAME`` writes plain files, manifest YAMLs last; every later save writes
-generation ``DIR/NAME.map/<NNNNNN>/`` and switches the set with one rename of the pointer
-``NAME.map/current``, every ``DIR/NAME.*`` being a symlink through it. In a generation,
-``NAME.yaml`` is standalone (``image: NAME.pgm``) and ``NAME.pinned.yaml``, which ``DIR/NAME.yaml``
-shows, names the image relative to ``DIR`` and pinned to its generation
-(``image: NAME.map/<NNNNNN>/NAME.pgm``), so map_server, which resolves ``image`` relative to the
-YAML path it was given, never pairs a YAML with the image of another save.
+each save writes a generation ``DIR/NAME.map/<NNNNNN>/`` (a first save with ``flat_first=True``,
+for one-shot outputs, writes plain files instead, manifest YAMLs last) and switches the set with
+one rename of the pointer ``NAME.map/current``, every ``DIR/NAME.*`` being a symlink through
+it. In a generation, ``NAME.yaml`` is standalone (``image: NAME.pgm``) and
+``NAME.pinned.yaml``, which ``DIR/NAME.yaml`` shows, names the image relative to ``DIR`` and
+pinned to its generation (``image: NAME.map/<NNNNNN>/NAME.pgm``), so map_server, which resolves
+``image`` relative to the YAML path it was given, never pairs a YAML with the image of another
+save.
 
 Byte-identical output for identical maps: fixed zip timestamps, no compression, sorted keys.
 """
@@ -297,8 +298,13 @@ def map_set_links(name: str) -> dict[str, str]:
 
 
 @contextlib.contextmanager
-def saving_map_set(smap: SemanticMap, base: str | os.PathLike) -> Iterator[FileSetTarget]:
+def saving_map_set(smap: SemanticMap, base: str | os.PathLike, *, flat_first: bool = False
+                   ) -> Iterator[FileSetTarget]:
     """Save ``smap`` as the map set ``DIR/NAME`` (see module doc), atomically as a whole.
+
+    ``flat_first``: a first save (no set ``NAME`` in ``DIR`` yet) writes plain files instead
+    of a generation (for a directory that is itself published atomically, or copied around;
+    :func:`semantic_perception.common.atomic.atomic_file_set`).
 
     Writes the PGM and the arrays, yields where the caller writes further files of the set
     (names from :data:`MAP_SET_SUFFIXES`), then writes the YAMLs, header last, and publishes
@@ -306,7 +312,8 @@ def saving_map_set(smap: SemanticMap, base: str | os.PathLike) -> Iterator[FileS
     """
     base = map_base(base)
     name = base.name
-    with atomic_file_set(base.parent, name + STORE_SUFFIX, map_set_links(name)) as target:
+    with atomic_file_set(base.parent, name + STORE_SUFFIX, map_set_links(name),
+                         flat_first=flat_first) as target:
         target.write_bytes(f'{name}.pgm', map_server_pgm(smap.occupancy_state(), smap.geometry))
         payload = _npz_bytes({'occupancy': smap.occupancy.astype(np.float32),
                               'occupancy_known': smap.occupancy_known.astype(bool),
@@ -320,10 +327,13 @@ def saving_map_set(smap: SemanticMap, base: str | os.PathLike) -> Iterator[FileS
         target.write_text(f'{name}.semantic.yaml', _header_text(smap, name, payload))
 
 
-def save_semantic_map(smap: SemanticMap, base: str | os.PathLike) -> SavedMap:
-    """Save ``smap`` as ``base.{pgm,yaml,semantic.npz,semantic.yaml}`` (see module doc)."""
+def save_semantic_map(smap: SemanticMap, base: str | os.PathLike, *, flat_first: bool = True
+                      ) -> SavedMap:
+    """Save ``smap`` as ``base.{pgm,yaml,semantic.npz,semantic.yaml}`` (see module doc);
+    ``flat_first`` as in :func:`saving_map_set` (plain files on a first save by default here:
+    the CLIs' and tests' one-off maps)."""
     base = map_base(base)
-    with saving_map_set(smap, base):
+    with saving_map_set(smap, base, flat_first=flat_first):
         pass
     return saved_map_paths(base)
 

@@ -93,12 +93,16 @@ def format_tum(stamps_ns: np.ndarray, poses: np.ndarray) -> str:
     return '\n'.join(lines) + ('\n' if lines else '')
 
 
-def save_mapping(mapper, base: str | Path) -> SavedMapping:
-    """Save everything of a :class:`~semantic_nav.mapping.mapper.SemanticMapper` session."""
+def save_mapping(mapper, base: str | Path, *, flat_first: bool = True) -> SavedMapping:
+    """Save everything of a :class:`~semantic_nav.mapping.mapper.SemanticMapper` session.
+
+    ``flat_first=True`` (the CLIs and the replay, whose output directory is published whole):
+    a first save writes plain files; the node passes False so that even its first save is
+    atomic as a set (:func:`semantic_nav.map_files.saving_map_set`)."""
     base = map_base(base)
     name = base.name
     smap = mapper.snapshot()
-    with saving_map_set(smap, base) as target:
+    with saving_map_set(smap, base, flat_first=flat_first) as target:
         target.write_bytes(f'{name}.labels.png', encode_png(label_legend_image(smap, title=name)))
         mapper.graph.write_g2o(target.path(f'{name}.graph.g2o'))
         target.write_text(f'{name}.trajectory.tum', format_tum(*mapper.scan_trajectory()))

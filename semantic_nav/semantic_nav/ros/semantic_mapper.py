@@ -59,6 +59,7 @@ from semantic_nav.mapping.config import load_mapping_config
 from semantic_nav.mapping.gaps import StreamGapMonitor
 from semantic_nav.mapping.grid import GridLimitError
 from semantic_nav.mapping.mapper import InputRejected, SemanticMapper
+from semantic_nav.mapping.outputs import save_mapping
 from semantic_nav.mapping.pose_graph import PoseGraphError
 from semantic_nav.mapping.scan import LaserScan2D
 from semantic_nav.ros.conversions import (
@@ -442,7 +443,8 @@ class SemanticMapperNode(ManagedNode):
             self.get_logger().warning(response.message)
             return response
         try:
-            saved = self.mapper.save(Path(path))
+            # a generation even on the first save: a kill never leaves part of a set
+            saved = save_mapping(self.mapper, Path(path), flat_first=False)
         except (OSError, MapFileError, ValueError) as exc:
             response.success = False
             response.message = f'could not save to {path}: {exc}'

@@ -154,8 +154,8 @@ class FileSetTarget:
 
 
 @contextlib.contextmanager
-def atomic_file_set(directory: str | os.PathLike, store: str, links: Mapping[str, str]
-                    ) -> Iterator[FileSetTarget]:
+def atomic_file_set(directory: str | os.PathLike, store: str, links: Mapping[str, str],
+                    *, flat_first: bool = False) -> Iterator[FileSetTarget]:
     """Save a set of files that readers of ``directory`` see switch all at once.
 
     ``links`` maps each name in ``directory`` to the file of a generation it shows
@@ -166,17 +166,21 @@ def atomic_file_set(directory: str | os.PathLike, store: str, links: Mapping[str
     when it raises, or the process dies, readers keep the old set. Each save first removes what
     interrupted or superseded saves left (:func:`remove_stale_file_set`).
 
-    A set with none of its names in ``directory`` yet is saved flat: plain files, each written
-    atomically (there is no old set to keep); the next save moves them into a generation
-    (hard links), then switches to the new one, so readers never see a mix. Saves of one
-    directory are serialised with ``flock`` on it.
+    Every save, the first included, writes a generation, so a save killed at any point leaves
+    either the old set or none (never some files of a set). ``flat_first=True`` saves a set
+    with none of its names in ``directory`` yet as plain files instead, each written
+    atomically: for outputs whose whole directory is published atomically anyway (a replay's
+    output directory) or that a person copies around (plain files, no symlinks). The next save
+    of a flat set moves it into a generation (hard links), then switches to the new one, so
+    readers never see a mix. Saves of one directory are serialised with ``flock`` on it.
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     store_path = directory / store
     with _locked(directory):
         _remove_stale(directory, store, links, keep_previous=False)
-        if not _adopt(directory, store, links) and _current(store_path) is None \
+        adopted = _adopt(directory, store, links)   # a flat set first becomes a generation
+        if flat_first and not adopted and _current(store_path) is None \
                 and not any(os.path.lexists(directory / name) for name in links):
             target = FileSetTarget(directory, '', private=False)
             try:
@@ -194,6 +198,9 @@ def atomic_file_set(directory: str | os.PathLike, store: str, links: Mapping[str
             yield FileSetTarget(partial, f'{store}/{generation}/', private=True)
         except BaseException:
             shutil.rmtree(partial, ignore_errors=True)
+            if _current(store_path) is None:   # a failed first save leaves nothing
+                with contextlib.suppress(OSError):
+                    store_path.rmdir()
             raise
         _publish(directory, store, links, partial, generation)
         _remove_stale(directory, store, links, keep_previous=True)   # an adopted one's parent
