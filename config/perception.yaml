@@ -16,14 +16,18 @@ network:
   categories: ''              # empty: the shipped Places205/365 list matching the class count
   vocabulary: auto            # auto | places205 | places365 | another key of places.yaml
   device: cpu                 # cpu | cuda | cuda:N
-  precision: auto             # auto: bfloat16 on CPUs that compute it natively (AMX /
-                              # AVX512-BF16; probabilities within ~0.005 of float32), else
-                              # float32 | float32 (exact) | bfloat16
+  precision: float32          # float32 (exact) | bfloat16 (faster on AMX / AVX512-BF16 CPUs;
+                              # deviates from float32, bench/perception.py prints by how
+                              # much) | auto (bfloat16 where the CPU computes it natively)
   threads: 0                  # torch intra-op threads; 0 = all cores available
   batch_size: 32              # images per forward pass for offline classification
 
 preprocessing:
-  mode: squeeze               # squeeze (the paper) | center_crop | tiles (wide/tall images)
+  # auto: the reference recipe of the weight family (places365_csail for the Places365
+  # PyTorch release, torchvision for ImageNet AlexNets, caffe for .caffemodel weights) |
+  # places365_csail | torchvision | caffe | caffe_10crop (Caffe's 10-crop average) |
+  # squeeze (the paper: whole image to the input size) | center_crop | tiles (wide images)
+  mode: auto
 
 domain:
   places_config: ''           # empty: the shipped config/places.yaml

@@ -121,7 +121,8 @@ def test_forest_of_another_feature_size_is_refused(world):
 # -- configuration -------------------------------------------------------------------------
 def test_shipped_perception_config():
     cfg = load_perception_config()
-    assert cfg.mode == 'squeeze' and 0 < cfg.stay_probability < 1
+    assert cfg.mode == 'auto' and 0 < cfg.stay_probability < 1
+    assert cfg.network.precision == 'float32'  # exact unless a faster mode is asked for
     assert cfg.network.architecture == 'auto' and cfg.node.image_transport == 'raw'
 
 

@@ -42,7 +42,7 @@ class PlaceCategorizer:
     """Network + one-vs-all forests + Bayes filter over a domain's place classes."""
 
     def __init__(self, model: NetworkModel, labels: LabelSet, *,
-                 stay_probability: float = 0.95, mode: str = 'squeeze',
+                 stay_probability: float = 0.95, mode: str = 'auto',
                  vocabulary: str | None = None,
                  forests: Mapping[str, OneVsAllForest] | None = None,
                  append_unlisted: bool = False, appended_prior: float = 1.0,

@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+from semantic_perception.perception_config import MODES, PRECISIONS
+
 
 class PerceptionCliError(Exception):
     """A user-facing error of the classify/learn commands (bad file, bad input)."""
@@ -39,11 +41,12 @@ def _add_network_options(p: argparse.ArgumentParser) -> None:
     g.add_argument('--categories', help='category file (default: shipped Places205/365 list)')
     g.add_argument('--architecture', choices=('auto', 'caffe', 'torchvision_alexnet'))
     g.add_argument('--device', help='cpu, cuda or cuda:N')
-    g.add_argument('--precision', choices=('auto', 'float32', 'bfloat16'))
+    g.add_argument('--precision', choices=PRECISIONS,
+                   help='float32 (exact, default) | bfloat16 | auto (bfloat16 where native)')
     g.add_argument('--threads', type=int, help='torch threads (0 = all cores)')
     g.add_argument('--batch-size', type=int, help='images per forward pass')
-    g.add_argument('--mode', choices=('squeeze', 'center_crop', 'tiles'),
-                   help='preprocessing geometry')
+    g.add_argument('--mode', choices=MODES,
+                   help="preprocessing recipe (default auto: the weight family's reference)")
 
 
 def _config(args: argparse.Namespace):

@@ -21,7 +21,10 @@ from semantic_perception.common.config import (
 # semantic_perception.network re-exports them.
 ARCHITECTURES = ('auto', 'caffe', 'torchvision_alexnet')
 PRECISIONS = ('auto', 'float32', 'bfloat16')
-MODES = ('squeeze', 'center_crop', 'tiles')
+#: ``auto`` = the weight family's reference recipe; then the reference recipes; then the
+#: paper's ``squeeze`` and the project's variants (semantic_perception.network.preprocessing).
+MODES = ('auto', 'places365_csail', 'torchvision', 'caffe', 'caffe_10crop', 'squeeze',
+         'center_crop', 'tiles')
 MEAN_MODES = ('channel', 'image')
 TRANSPORTS = ('raw', 'compressed')
 
@@ -37,7 +40,7 @@ class NetworkConfig:
     categories: str = ''
     vocabulary: str = 'auto'
     device: str = 'cpu'
-    precision: str = 'auto'
+    precision: str = 'float32'
     threads: int = 0
     batch_size: int = 32
 
@@ -78,7 +81,7 @@ class NodeConfig:
 @dataclass(frozen=True)
 class PerceptionConfig:
     network: NetworkConfig = field(default_factory=NetworkConfig)
-    mode: str = 'squeeze'
+    mode: str = 'auto'
     domain: DomainConfig = field(default_factory=DomainConfig)
     classifiers: ClassifierConfig = field(default_factory=ClassifierConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)
@@ -137,7 +140,7 @@ def parse_perception_config(root: ConfigNode) -> PerceptionConfig:
     dc, tc, nc = ClassifierConfig(), TrainingConfig(), NodeConfig()
     return PerceptionConfig(
         network=_network(section('network')),
-        mode=pre.get_str('mode', 'squeeze', choices=MODES),
+        mode=pre.get_str('mode', 'auto', choices=MODES),
         domain=DomainConfig(places_config=dom.get_str('places_config', ''),
                             domain=dom.get_str('domain', '')),
         classifiers=ClassifierConfig(

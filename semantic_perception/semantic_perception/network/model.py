@@ -5,7 +5,7 @@ This is the public API the place categorizer and object boost share::
 
     from semantic_perception.network import load_network
     model = load_network('alexnet_places365.pth.tar')            # or a .caffemodel
-    out = model.predict([rgb1, rgb2], mode='squeeze')            # (H, W, 3) uint8 RGB arrays
+    out = model.predict([rgb1, rgb2])       # (H, W, 3) uint8 RGB, the weights' own recipe
     out.prob      # (2, 365) float32, rows sum to 1, columns = model.categories.names
     out.features  # (2, 4096) float32, fc7 after ReLU
 """
@@ -125,9 +125,12 @@ class NetworkModel:
             prob, features = self.network(batch)
             return prob.float().cpu(), features.float().cpu()
 
-    def predict(self, images: Sequence[np.ndarray], mode: str = 'squeeze',
+    def predict(self, images: Sequence[np.ndarray], mode: str = 'auto',
                 batch_size: int = 32) -> Prediction:
-        """Classify (H, W, 3) uint8 RGB images, ``batch_size`` images per forward pass."""
+        """Classify (H, W, 3) uint8 RGB images, ``batch_size`` images per forward pass.
+        ``mode='auto'`` prepares them by the weights' reference recipe (``spec.reference``);
+        with several crops per image (``tiles``, ``caffe_10crop``) the crops' ``prob`` and
+        ``features`` are averaged."""
         if batch_size < 1:
             raise ValueError(f'batch_size must be >= 1, got {batch_size}')
         n = len(images)
@@ -179,6 +182,17 @@ def guess_format(path: Path, architecture: str = 'auto') -> str:
     if head.startswith(b'PK') or head[:1] == b'\x80':
         return 'torch'
     return 'caffe'
+
+
+def reference_recipe(file_format: str, num_classes: int | None = None) -> str:
+    """The recipe (:data:`~semantic_perception.network.preprocessing.RECIPES`) that
+    ``mode='auto'`` uses for a weight family: ``caffe`` for every ``.caffemodel`` (Caffe's
+    classifier; the Places205/365 and BVLC releases were evaluated with Caffe's tools),
+    ``places365_csail`` for a torchvision-layout checkpoint with 365 outputs (CSAIL's
+    Places365 release), ``torchvision`` for the other torchvision AlexNets (ImageNet)."""
+    if file_format == 'caffe':
+        return 'caffe'
+    return 'places365_csail' if num_classes == 365 else 'torchvision'
 
 
 def _caffe_mean(mean, mean_mode: str, size: tuple[int, int]) -> np.ndarray:
@@ -254,9 +268,10 @@ def load_network(weights: str | os.PathLike, *, prototxt: str | os.PathLike | No
             ``categories_places365.txt``, ``synset_words.txt``, one name per line). Default:
             the shipped Places205/365 list when the class count is 205/365, else none.
         input_size: (H, W); default from the prototxt (Caffe, 227) or 224 (torchvision).
-        device: ``cpu``, ``cuda`` or ``cuda:N``.  precision: ``float32`` (exact),
-            ``bfloat16`` (faster on CPUs with AMX/AVX-512-BF16; outputs differ slightly) or
-            ``auto`` (bfloat16 where the CPU computes it natively, else float32).
+        device: ``cpu``, ``cuda`` or ``cuda:N``.  precision: ``float32`` (exact, the
+            default), ``bfloat16`` (faster on CPUs with AMX/AVX-512-BF16; the outputs deviate,
+            ``bench/perception.py`` prints by how much) or ``auto`` (bfloat16 where the CPU
+            computes it natively, else float32): both only when asked for.
         threads: torch intra-op threads (process-wide); None leaves torch's default.
         vocabulary: ``auto`` detects ``places205``/``places365`` from the category names.
         feature_blob: Caffe blob used as the feature (default ``fc7``).
@@ -277,15 +292,17 @@ def load_network(weights: str | os.PathLike, *, prototxt: str | os.PathLike | No
         if prototxt:
             net = attach_weights(read_prototxt(prototxt), net)
         chain: CaffeChainNet = build_caffe_chain(net, input_size, feature_blob)
-        spec = InputSpec.caffe(chain.input_size, _caffe_mean(mean, mean_mode, chain.input_size))
+        spec = InputSpec.caffe(chain.input_size, _caffe_mean(mean, mean_mode, chain.input_size),
+                               reference_recipe('caffe'))
         network: nn.Module = chain
         num_classes = chain.body[-2].out_features if isinstance(chain.body[-2], nn.Linear) \
             else None
     else:
         network = load_torchvision_alexnet(path)
         size = tuple(input_size) if input_size else network.input_size
-        spec = InputSpec.torchvision(size)
         num_classes = network.classifier[6].out_features
+        # CSAIL's demo recipe for the Places365 release, torchvision's for ImageNet AlexNets
+        spec = InputSpec.torchvision(size, reference_recipe('torch', num_classes))
     cats = _categories(categories, num_classes)
     if vocabulary == 'auto':
         vocabulary = detect_vocabulary(cats)

@@ -1,25 +1,48 @@
-"""From RGB uint8 images to a network input batch.
+"""From RGB uint8 images to a network input batch, by the recipe the weights expect.
 
-Geometry (``mode``):
-  * ``squeeze``     -- resize the whole image to the input size, ignoring its aspect ratio
-    (the paper's choice, and what Caffe's deploy examples do);
-  * ``center_crop`` -- resize so the shorter side is ``input / 0.875`` (256 for 224, 259 for
-    227) keeping the aspect ratio, then take the central input-sized crop (torchvision's
-    evaluation transform);
-  * ``tiles``       -- cover a wide (or tall) image with n = ceil(long / short) evenly spaced
-    square crops of side ``short`` that together span the whole image, resize each to the
-    input size; the model averages their predictions (the fix for the squeezed portrait
-    Ladybug images the paper reports). A square image gives one tile, equal to ``squeeze``.
+Modes (``mode`` of :func:`preprocess`, ``preprocessing.mode`` in ``perception.yaml``):
 
-Resizing uses OpenCV: area averaging when shrinking, bilinear when enlarging.
+* ``auto`` -- the reference recipe of the weight family (:attr:`InputSpec.reference`):
+  ``places365_csail`` for the Places365 PyTorch release, ``torchvision`` for torchvision's
+  ImageNet AlexNet, ``caffe`` for ``.caffemodel`` weights.
+* Reference recipes (:data:`RECIPES`, each a :class:`Recipe`), reproduced to the pixel:
 
-Value convention (:class:`InputSpec`): ``x = (pixel * scale - mean) / std`` per channel, in
-the network's channel order. Caffe networks: BGR, scale 1, mean in 0-255 units (per channel or
-a mean image), std 1. torchvision networks: RGB, scale 1/255, ImageNet mean and std.
+  - ``places365_csail`` -- CSAIL's ``run_placesCNN_basic.py``: the whole image resized to
+    256x256 with PIL's bilinear filter (antialiased when shrinking), the central 224x224 crop.
+  - ``torchvision`` -- torchvision's ImageNet evaluation transform: the shorter side resized to
+    256 (PIL bilinear, the longer side truncated as ``transforms.Resize(256)`` does), the
+    central crop.
+  - ``caffe`` -- ``caffe.Classifier`` with ``center_only`` (Caffe's ``python/classify.py``):
+    the whole image resized to 256x256 bilinearly as ``caffe.io.resize_image`` does (no
+    antialiasing, the image's minimum beyond the border), float values kept, the central
+    227x227 crop (offset truncated: 14).
+  - ``caffe_10crop`` -- the same with Caffe's default oversampling (``caffe.io.oversample``):
+    the four corner crops, the centre crop and their mirror images; predictions are averaged.
+
+* The paper's geometry and the project's variants (OpenCV: area averaging when shrinking,
+  bilinear when enlarging):
+
+  - ``squeeze`` -- the whole image straight to the input size, aspect ratio ignored (what the
+    paper did);
+  - ``center_crop`` -- the shorter side to ``input / 0.875``, the central input-sized crop;
+  - ``tiles`` -- a wide (or tall) image covered by n = ceil(long / short) evenly spaced square
+    crops of side ``short``, each resized to the input size; the model averages their
+    predictions (for the portrait Ladybug images the paper found squeezed).
+
+Value convention (:class:`InputSpec`): ``x = (pixel * scale - mean) / std`` per channel, in the
+network's channel order, pixel in 0-255 units. Caffe networks: BGR, scale 1, mean in 0-255
+units (per channel or a mean image), std 1. torchvision networks: RGB, scale 1/255, ImageNet
+mean and std.
+
+The recipe primitives (:func:`resize_pil_bilinear`, :func:`resize_caffe_bilinear`,
+:func:`center_crop_offset`, :func:`ten_crops`, :meth:`Recipe.crops`) are public: object_boost
+builds its ImageNet inputs with them.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -39,18 +62,24 @@ PLACES205_BGR_MEAN = (105.487823486, 113.741088867, 116.060394287)
 IMAGENET_RGB_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_RGB_STD = (0.229, 0.224, 0.225)
 
+#: Resize kernels of the recipes: ``pil_bilinear`` (PIL ``Image.resize(BILINEAR)``, uint8
+#: out), ``caffe_bilinear`` (``caffe.io.resize_image``, float out).
+KERNELS = ('pil_bilinear', 'caffe_bilinear')
+
 
 @dataclass(frozen=True, eq=False)
 class InputSpec:
     """What a network expects: ``size`` (H, W) [px], ``channel_order`` 'RGB' or 'BGR', and
     ``x = (pixel * scale - mean) / std`` with ``mean`` (3,) or a (3, H, W) mean image and
-    ``std`` (3,), both in the network's channel order."""
+    ``std`` (3,), both in the network's channel order. ``reference`` names the recipe of
+    :data:`RECIPES` the weights were evaluated with (what ``mode='auto'`` uses)."""
 
     size: tuple[int, int]
     channel_order: str
     scale: float
     mean: np.ndarray
     std: np.ndarray
+    reference: str = 'squeeze'
 
     def __post_init__(self):
         if self.channel_order not in ('RGB', 'BGR'):
@@ -66,28 +95,44 @@ class InputSpec:
             raise ValueError(f'std must be 3 positive values, got {std}')
         if not (np.all(np.isfinite(mean)) and math.isfinite(self.scale) and self.scale > 0):
             raise ValueError('mean and scale must be finite (scale > 0)')
+        if self.reference == 'auto' or self.reference not in MODES:
+            raise ValueError(f'reference must be one of {", ".join(MODES[1:])}, got '
+                             f'{self.reference!r}')
         object.__setattr__(self, 'size', (h, w))
         object.__setattr__(self, 'mean', mean)
         object.__setattr__(self, 'std', std)
 
     @classmethod
     def caffe(cls, size: tuple[int, int] = (227, 227),
-              mean: Sequence[float] | np.ndarray = PLACES205_BGR_MEAN) -> InputSpec:
+              mean: Sequence[float] | np.ndarray = PLACES205_BGR_MEAN,
+              reference: str = 'caffe') -> InputSpec:
         """BGR, 0-255, mean subtracted (Caffe's convention)."""
-        return cls(size, 'BGR', 1.0, np.asarray(mean, np.float32), np.ones(3, np.float32))
+        return cls(size, 'BGR', 1.0, np.asarray(mean, np.float32), np.ones(3, np.float32),
+                   reference)
 
     @classmethod
-    def torchvision(cls, size: tuple[int, int] = (224, 224)) -> InputSpec:
+    def torchvision(cls, size: tuple[int, int] = (224, 224),
+                    reference: str = 'places365_csail') -> InputSpec:
         """RGB, 0-1, ImageNet mean and standard deviation (torchvision's convention)."""
         return cls(size, 'RGB', 1.0 / 255.0, np.asarray(IMAGENET_RGB_MEAN, np.float32),
-                   np.asarray(IMAGENET_RGB_STD, np.float32))
+                   np.asarray(IMAGENET_RGB_STD, np.float32), reference)
+
+    def with_reference(self, reference: str) -> InputSpec:
+        return dataclasses.replace(self, reference=reference)
+
+    def resolve(self, mode: str) -> str:
+        """The concrete mode for ``mode`` (``auto`` -> :attr:`reference`)."""
+        if mode not in MODES:
+            raise ValueError(f'preprocessing mode must be one of {", ".join(MODES)}, got '
+                             f'{mode!r}')
+        return self.reference if mode == 'auto' else mode
 
     def describe(self) -> str:
         mean = 'mean image' if self.mean.ndim == 3 else \
             'mean ' + ', '.join(f'{v:.4g}' for v in self.mean)
         std = '' if np.all(self.std == 1) else ', std ' + ', '.join(f'{v:.4g}' for v in self.std)
         return (f'{self.size[1]}x{self.size[0]} {self.channel_order}, scale {self.scale:.4g}, '
-                f'{mean}{std}')
+                f'{mean}{std}, reference preprocessing {self.reference}')
 
 
 def mean_image_to_input(mean: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -117,6 +162,233 @@ def _check_rgb(image: np.ndarray, index: int) -> np.ndarray:
     if image.shape[0] == 0 or image.shape[1] == 0:
         raise ImageError(f'image {index}: zero size {image.shape[1]}x{image.shape[0]}')
     return image
+
+
+# ---------------------------------------------------------------------------------------------
+# Resize kernels of the reference recipes
+
+#: PIL's fixed-point precision for 8-bit resampling (``PRECISION_BITS`` in libImaging).
+_PIL_BITS = 22
+
+
+@functools.lru_cache(maxsize=64)
+def _pil_taps(in_size: int, out_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """PIL's bilinear resampling taps for one axis: ``index`` and integer ``weight`` (out, k).
+
+    The same double-precision steps as Pillow's ``precompute_coeffs`` and
+    ``normalize_coeffs_8bpc`` (triangle filter stretched by the scale when shrinking, each
+    row normalised, then rounded to 22-bit fixed point), so results match Pillow exactly.
+    """
+    scale = float(in_size) / out_size
+    filterscale = max(scale, 1.0)
+    support = 1.0 * filterscale
+    ksize = int(math.ceil(support)) * 2 + 1
+    index = np.zeros((out_size, ksize), np.intp)
+    weight = np.zeros((out_size, ksize), np.int32)
+    ss = 1.0 / filterscale
+    for xx in range(out_size):
+        center = (xx + 0.5) * scale
+        xmin = max(int(center - support + 0.5), 0)
+        xmax = min(int(center + support + 0.5), in_size) - xmin
+        taps = []
+        total = 0.0
+        for x in range(xmax):
+            t = abs((x + xmin - center + 0.5) * ss)
+            w = 1.0 - t if t < 1.0 else 0.0
+            taps.append(w)
+            total += w
+        if total != 0.0:
+            taps = [w / total for w in taps]
+        index[xx, :] = xmin
+        index[xx, :xmax] = np.arange(xmin, xmin + xmax)
+        # Pillow rounds half away from zero; the weights are never negative here
+        weight[xx, :xmax] = [int(0.5 + w * (1 << _PIL_BITS)) for w in taps]
+    return index, weight
+
+
+def _pil_pass(image: np.ndarray, size: int, axis: int) -> np.ndarray:
+    index, weight = _pil_taps(image.shape[axis], size)
+    acc = np.full(image.shape[:axis] + (size,) + image.shape[axis + 1:],
+                  1 << (_PIL_BITS - 1), np.int32)
+    shape = [1] * image.ndim
+    shape[axis] = size
+    for k in range(index.shape[1]):
+        taps = np.take(image, index[:, k], axis=axis).astype(np.int32)
+        acc += taps * weight[:, k].reshape(shape)
+    return np.clip(acc >> _PIL_BITS, 0, 255).astype(np.uint8)
+
+
+def resize_pil_bilinear(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(H, W, C) uint8 -> (h, w, C) uint8, exactly as PIL ``Image.resize((w, h), BILINEAR)``.
+
+    PIL's resampling: a triangle filter whose support grows with the shrink factor (so it
+    averages, antialiased), 22-bit fixed-point weights, the horizontal pass first with its
+    result rounded to 8 bits, then the vertical pass. This is what torchvision's ``Resize``
+    does to PIL images, and therefore what CSAIL's Places365 demo feeds the network.
+    """
+    h, w = size
+    in_h, in_w = image.shape[:2]
+    # Current Pillow (13 here) runs the vertical pass first when the height loses more than
+    # twice as many rows as the width loses columns; older releases always ran the
+    # horizontal pass first (the two orders differ by at most 1 in a few pixels)
+    if (in_h - h) > 0 and (in_h - h) > (in_w - w) * 2:
+        order = ((h, 0), (w, 1))
+    else:
+        order = ((w, 1), (h, 0))
+    out = image
+    for target, axis in order:
+        if target != out.shape[axis]:
+            out = _pil_pass(out, target, axis)
+    return out
+
+
+def _linear_taps(in_size: int, out_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two-tap linear interpolation at pixel centres, ``(o + 0.5) * in / out - 0.5``, with
+    taps beyond the border given weight 0 (they take the constant value, see caller)."""
+    coord = (np.arange(out_size, dtype=np.float64) + 0.5) * (in_size / out_size) - 0.5
+    lo = np.floor(coord)
+    frac = coord - lo
+    lo = lo.astype(np.intp)
+    hi = lo + 1
+    w_lo = np.where((lo >= 0) & (lo < in_size), 1.0 - frac, 0.0)
+    w_hi = np.where((hi >= 0) & (hi < in_size), frac, 0.0)
+    return np.clip(lo, 0, in_size - 1), np.clip(hi, 0, in_size - 1), \
+        np.stack([w_lo, w_hi]).astype(np.float32)
+
+
+def _linear_pass(image: np.ndarray, size: int, axis: int) -> np.ndarray:
+    lo, hi, w = _linear_taps(image.shape[axis], size)
+    shape = [1] * image.ndim
+    shape[axis] = size
+    return np.take(image, lo, axis=axis) * w[0].reshape(shape) + \
+        np.take(image, hi, axis=axis) * w[1].reshape(shape)
+
+
+def resize_caffe_bilinear(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(H, W, C) uint8 or float -> (h, w, C) float32 in the input's units, as Caffe's
+    ``caffe.io.resize_image(im, (h, w))`` (interp_order 1).
+
+    Caffe scales the image to [0, 1] by its minimum and maximum and calls scikit-image's
+    ``resize(order=1)`` in its constant mode, without antialiasing (the scikit-image of
+    Caffe's time had none): linear interpolation between pixel centres, and beyond the
+    outermost centres a blend with 0 -- the image's minimum once scaled back. Only enlarging
+    reaches beyond the centres.
+    """
+    x = np.asarray(image, dtype=np.float32)
+    floor = float(x.min())
+    out = x - floor
+    if size[1] != x.shape[1]:
+        out = _linear_pass(out, size[1], axis=1)
+    if size[0] != x.shape[0]:
+        out = _linear_pass(out, size[0], axis=0)
+    return (out + floor).astype(np.float32, copy=False)
+
+
+# ---------------------------------------------------------------------------------------------
+# Crops
+
+
+def center_crop_offset(full: int, crop: int, rounding: str = 'round') -> int:
+    """Offset of a centred crop: ``round`` as torchvision (``int(round((full - crop) / 2))``,
+    Python's round), ``truncate`` as Caffe (``int(full / 2 - crop / 2)``)."""
+    if crop > full:
+        raise ValueError(f'crop {crop} is larger than the image side {full}')
+    if rounding == 'round':
+        return int(round((full - crop) / 2.0))
+    if rounding == 'truncate':
+        return int(full / 2.0 - crop / 2.0)
+    raise ValueError(f"rounding must be 'round' or 'truncate', got {rounding!r}")
+
+
+def ten_crops(image: np.ndarray, size: tuple[int, int]) -> list[np.ndarray]:
+    """Caffe's ``caffe.io.oversample`` of one (H, W, C) image: the crops at the four corners
+    (top-left, top-right, bottom-left, bottom-right), the centre crop (offsets truncated),
+    then the same five mirrored left-right."""
+    h, w = size
+    H, W = image.shape[:2]
+    if h > H or w > W:
+        raise ValueError(f'crop {w}x{h} is larger than the image {W}x{H}')
+    boxes = [(0, 0), (0, W - w), (H - h, 0), (H - h, W - w),
+             (center_crop_offset(H, h, 'truncate'), center_crop_offset(W, w, 'truncate'))]
+    crops = [image[t:t + h, s:s + w] for t, s in boxes]
+    return crops + [c[:, ::-1] for c in crops]
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A published preprocessing recipe (geometry and resize kernel; the value convention is
+    the network's :class:`InputSpec`).
+
+    ``resize``: ``square`` (whole image to ``side`` x ``side``, aspect ratio ignored) or
+    ``short_side`` (shorter side to ``side``, the longer one ``int(side * long / short)`` as
+    torchvision). ``kernel``: one of :data:`KERNELS`. Then the central crop of the network's
+    input size (offset by ``crop_rounding``), or ``ten_crop``. ``source`` says where the
+    recipe comes from. The side grows to the crop size when a network's input is larger.
+    """
+
+    name: str
+    resize: str
+    side: int
+    kernel: str
+    crop_rounding: str
+    ten_crop: bool = False
+    source: str = ''
+
+    def __post_init__(self):
+        if self.resize not in ('square', 'short_side'):
+            raise ValueError(f"resize must be 'square' or 'short_side', got {self.resize!r}")
+        if self.kernel not in KERNELS:
+            raise ValueError(f'kernel must be one of {", ".join(KERNELS)}, got {self.kernel!r}')
+        if self.side < 1:
+            raise ValueError(f'side must be positive, got {self.side}')
+        center_crop_offset(2, 1, self.crop_rounding)  # validates the rounding name
+
+    def resized_size(self, height: int, width: int, crop: tuple[int, int]) -> tuple[int, int]:
+        """(h, w) [px] of the resized image before cropping."""
+        side = max(self.side, crop[0], crop[1])
+        if self.resize == 'square':
+            return side, side
+        if height <= width:
+            return side, max(crop[1], int(side * width / height))
+        return max(crop[0], int(side * height / width)), side
+
+    def crops(self, image: np.ndarray, size: tuple[int, int]) -> list[np.ndarray]:
+        """The (h, w, 3) crops of one (H, W, 3) uint8 RGB image for an input of ``size``
+        (h, w): uint8 for the PIL kernel, float32 in 0-255 units for Caffe's."""
+        new = self.resized_size(image.shape[0], image.shape[1], size)
+        if self.kernel == 'pil_bilinear':
+            resized = resize_pil_bilinear(image, new)
+        else:
+            resized = resize_caffe_bilinear(image, new)
+        if self.ten_crop:
+            return ten_crops(resized, size)
+        top = center_crop_offset(new[0], size[0], self.crop_rounding)
+        left = center_crop_offset(new[1], size[1], self.crop_rounding)
+        return [resized[top:top + size[0], left:left + size[1]]]
+
+
+_CAFFE_SOURCE = ('Caffe python/classify.py (images_dim 256,256; per-channel mean of the mean '
+                 'file; raw_scale 255; channel_swap 2,1,0) with caffe.Classifier and '
+                 'caffe.io.resize_image / oversample')
+
+#: The reference recipes by name (see the module docstring and docs/perception.md).
+RECIPES: dict[str, Recipe] = {r.name: r for r in (
+    Recipe('places365_csail', 'square', 256, 'pil_bilinear', 'round',
+           source='CSAILVision/places365 run_placesCNN_basic.py: PIL RGB, '
+                  'transforms.Resize((256, 256)), CenterCrop(224), ToTensor, Normalize '
+                  '(ImageNet mean/std)'),
+    Recipe('torchvision', 'short_side', 256, 'pil_bilinear', 'round',
+           source='torchvision ImageNet evaluation: Resize(256), CenterCrop(224), ToTensor, '
+                  'Normalize (ImageNet mean/std)'),
+    Recipe('caffe', 'square', 256, 'caffe_bilinear', 'truncate', source=_CAFFE_SOURCE +
+           ' (center_only)'),
+    Recipe('caffe_10crop', 'square', 256, 'caffe_bilinear', 'truncate', ten_crop=True,
+           source=_CAFFE_SOURCE + ' (default oversample: 10 crops, predictions averaged)'),
+)}
+
+
+# ---------------------------------------------------------------------------------------------
+# The paper's geometry and the project's variants (OpenCV kernels)
 
 
 def _resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -152,7 +424,11 @@ def tile_boxes(height: int, width: int) -> list[tuple[int, int, int, int]]:
 
 
 def crops_for(image: np.ndarray, size: tuple[int, int], mode: str) -> list[np.ndarray]:
-    """The input-sized (h, w, 3) uint8 crops of one RGB image for ``mode``."""
+    """The input-sized (h, w, 3) crops of one RGB image for a concrete ``mode`` (not
+    ``auto``): uint8, or float32 in 0-255 units for the Caffe recipes."""
+    recipe = RECIPES.get(mode)
+    if recipe is not None:
+        return recipe.crops(image, size)
     if mode == 'squeeze':
         return [_resize(image, size)]
     if mode == 'center_crop':
@@ -167,19 +443,19 @@ def crops_for(image: np.ndarray, size: tuple[int, int], mode: str) -> list[np.nd
     if mode == 'tiles':
         return [_resize(image[t:t + th, s:s + tw], size)
                 for t, s, th, tw in tile_boxes(image.shape[0], image.shape[1])]
-    raise ValueError(f'preprocessing mode must be one of {", ".join(MODES)}, got {mode!r}')
+    raise ValueError(f'preprocessing mode must be one of {", ".join(MODES[1:])}, got '
+                     f'{mode!r}')
 
 
-def preprocess(images: Sequence[np.ndarray], spec: InputSpec, mode: str = 'squeeze',
+def preprocess(images: Sequence[np.ndarray], spec: InputSpec, mode: str = 'auto',
                dtype: torch.dtype = torch.float32) -> tuple[torch.Tensor, np.ndarray]:
     """RGB uint8 images -> network batch.
 
     Returns ``(batch, owner)``: ``batch`` (M, 3, H, W) in channels-last memory format, M >= N
-    (``tiles`` gives several crops per image), and ``owner`` (M,) the index of the image each
-    crop came from.
+    (``tiles`` and ``caffe_10crop`` give several crops per image), and ``owner`` (M,) the
+    index of the image each crop came from. ``auto`` uses ``spec.reference``.
     """
-    if mode not in MODES:
-        raise ValueError(f'preprocessing mode must be one of {", ".join(MODES)}, got {mode!r}')
+    mode = spec.resolve(mode)
     if len(images) == 0:
         raise ImageError('no images to preprocess')
     crops: list[np.ndarray] = []
@@ -188,7 +464,8 @@ def preprocess(images: Sequence[np.ndarray], spec: InputSpec, mode: str = 'squee
         for crop in crops_for(_check_rgb(image, i), spec.size, mode):
             crops.append(crop)
             owner.append(i)
-    batch = np.stack(crops)  # (M, H, W, 3) uint8
+    as_float = any(c.dtype != np.uint8 for c in crops)
+    batch = np.stack(crops).astype(np.float32) if as_float else np.stack(crops)  # (M, H, W, 3)
     if spec.channel_order == 'BGR':
         batch = batch[..., ::-1]
     x = torch.from_numpy(np.ascontiguousarray(batch)).to(torch.float32)

@@ -84,11 +84,13 @@ def _params(cfg: PerceptionConfig) -> list[Param]:
         Param('vocabulary', n.vocabulary, 'Category vocabulary of places.yaml (auto: detect '
               'places205/places365)', **ro),
         Param('device', n.device, 'Torch device: cpu, cuda or cuda:N', **ro),
-        Param('precision', n.precision, 'auto (bfloat16 where the CPU computes it natively, '
-              'else float32), float32 (exact) or bfloat16', choices=PRECISIONS, **ro),
+        Param('precision', n.precision, 'float32 (exact), bfloat16 (faster, deviates; see '
+              'docs/perception.md) or auto (bfloat16 where the CPU computes it natively)',
+              choices=PRECISIONS, **ro),
         Param('threads', n.threads, 'Torch threads (0: all cores)', min=0, max=1024, **ro),
-        Param('preprocessing_mode', cfg.mode, 'squeeze (the paper), center_crop, or tiles '
-              '(average over square crops of wide/tall images)', choices=MODES, **ro),
+        Param('preprocessing_mode', cfg.mode, "auto (the weight family's reference recipe), "
+              'places365_csail, torchvision, caffe, caffe_10crop, squeeze (the paper), '
+              'center_crop or tiles', choices=MODES, **ro),
         Param('places_config', cfg.domain.places_config, 'Label-set YAML (empty: shipped '
               'places.yaml)', **ro),
         Param('domain', cfg.domain.domain, 'Domain of places.yaml (empty: its default_domain)',
