@@ -56,6 +56,7 @@ proposals:
   gamma: 2.0              # edge-group affinity exponent
   candidates: 4000        # boxes scored exactly after the integral-image pre-score
   refine: 300             # best boxes improved by local search
+  max_groups: 1000        # edge groups kept (strongest first): bounds the scoring cost
 
 # The ImageNet AlexNet (loaded with the perception package's loaders; no weights ship).
 classifier:

@@ -109,3 +109,54 @@ def test_tiny_images_give_no_sub_pixel_boxes():
         np.all(found.boxes[:, 2] - found.boxes[:, 0] >= MIN_BOX_PX)
         and np.all(found.boxes[:, 3] - found.boxes[:, 1] >= MIN_BOX_PX))
     assert len(found.boxes) == 0  # a 2x2 image cannot hold a 4-px box
+
+
+def _dense_score(boxes, groups, integral, kappa):
+    """The former all-pairs numpy formulation of the score (reference for the kernel)."""
+    from object_boost.proposals import _box_sums, _inner_boxes, _perimeter_norm
+    gx0, gy0, gx1, gy1 = (groups.bbox[:, k][None, :] for k in range(4))
+    x0, y0, x1, y1 = (boxes[:, k][:, None] for k in range(4))
+    inside = (gx0 >= x0) & (gx1 < x1) & (gy0 >= y0) & (gy1 < y1)
+    overlap = (gx1 >= x0) & (gx0 < x1) & (gy1 >= y0) & (gy0 < y1)
+    reach = (overlap & ~inside).astype(np.float32)
+    pi, pj = groups.pairs[:, 0], groups.pairs[:, 1]
+    starts = np.flatnonzero(np.r_[True, pi[1:] != pi[:-1]])
+    for _ in range(3):
+        spread = np.maximum.reduceat(reach[:, pj] * groups.affinity, starts, axis=1)
+        reach[:, pi[starts]] = np.maximum(reach[:, pi[starts]], spread)
+        reach *= overlap
+    mass = np.where(inside, 1.0 - reach, 0.0) @ groups.magnitude
+    inner = _box_sums(integral, _inner_boxes(boxes))
+    return (mass - inner) / _perimeter_norm(boxes, kappa)
+
+
+def test_compiled_score_equals_the_dense_formula():
+    import cv2
+
+    from object_boost.proposals import score_boxes
+    image, _ = make_scene(2, width=200, height=150)
+    mag, theta = edge_map(image)
+    groups = edge_groups(mag, theta)
+    assert len(groups) > 5 and len(groups.pairs) > 5
+    integral = cv2.integral(mag.astype(np.float64))
+    boxes = candidate_boxes(200, 150, ProposalSettings())[::7]
+    np.testing.assert_allclose(score_boxes(boxes, groups, integral, 1.5),
+                               _dense_score(boxes, groups, integral, 1.5), rtol=1e-9,
+                               atol=1e-12)
+
+
+def test_noise_images_keep_the_strongest_groups_and_give_capped_proposals():
+    rng = np.random.default_rng(0)
+    noise = rng.integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    mag, theta = edge_map(noise)
+    every = edge_groups(mag, theta)
+    capped = edge_groups(mag, theta, max_groups=200)
+    assert len(every) > 1000 and len(capped) == 200
+    # the kept groups are the strongest ones, labels renumbered densely
+    assert np.isclose(capped.magnitude.min(), np.sort(every.magnitude)[-200])
+    assert capped.labels.max() == 200
+    assert np.all(capped.pairs < 200)
+    # noise of every size (seconds each before the cap; bench/object_boost.py times it)
+    for shape in ((16, 16), (48, 64), (480, 640)):
+        p = propose(rng.integers(0, 256, (*shape, 3), dtype=np.uint8))
+        assert 0 < len(p) <= 100

@@ -98,7 +98,7 @@ def _proposals(node: ConfigNode | None) -> ProposalSettings:
         return d
     node.reject_unknown(('max_boxes', 'max_side', 'step', 'scale_ratio', 'min_box_area',
                          'max_aspect_ratio', 'beta', 'edge_min', 'kappa', 'gamma',
-                         'candidates', 'refine'))
+                         'candidates', 'refine', 'max_groups'))
     values = {
         'max_boxes': node.get_int('max_boxes', d.max_boxes, min=1, max=10000),
         'max_side': node.get_int('max_side', d.max_side, min=32, max=4096),
@@ -115,6 +115,7 @@ def _proposals(node: ConfigNode | None) -> ProposalSettings:
         'gamma': node.get_float('gamma', d.gamma, min=0.0, min_inclusive=False),
         'candidates': node.get_int('candidates', d.candidates, min=1),
         'refine': node.get_int('refine', d.refine, min=1),
+        'max_groups': node.get_int('max_groups', d.max_groups, min=1, max=1000000),
     }
     try:
         return ProposalSettings(**values)

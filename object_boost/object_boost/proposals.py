@@ -35,9 +35,10 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from object_boost.proposal_kernels import chain_labels, enclosed_mass
+
 _PROPAGATION_STEPS = 3
 _MIN_AFFINITY = 0.05
-_CHUNK = 512
 _REFINE_ROUNDS = 2
 
 
@@ -73,6 +74,10 @@ class ProposalSettings:
     """Boxes kept from the integral-image pre-score for exact scoring."""
     refine: int = 300
     """Best-scoring boxes improved by local search before non-maximum suppression."""
+    max_groups: int = 1000
+    """Edge groups kept per image, the strongest (summed magnitude) first. Scoring costs
+    O(boxes x groups): a cluttered or noisy image (9,300 groups on 640x480 noise) would
+    otherwise take seconds; clean scenes have far fewer (about 30 in the synthetic ones)."""
 
     def __post_init__(self):
         checks = [
@@ -86,6 +91,7 @@ class ProposalSettings:
             (0.0 <= self.edge_min < 1.0, 'edge_min must be in [0, 1)'),
             (self.kappa >= 0.0, 'kappa must be >= 0'),
             (self.gamma > 0.0, 'gamma must be > 0'),
+            (self.max_groups >= 1, 'max_groups must be >= 1'),
             (self.candidates >= self.refine >= self.max_boxes,
              'need candidates >= refine >= max_boxes'),
         ]
@@ -184,51 +190,31 @@ class EdgeGroups:
 def _chain_labels(mag: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, int]:
     """Greedy contour chains (as in EdgeBoxes): from each unassigned edge pixel, walk to the
     8-neighbour whose orientation differs least, until the summed orientation change exceeds
-    pi/2. Returns (labels (H, W) int32 with group id + 1, number of groups)."""
-    h, w = mag.shape
-    labels = np.zeros((h, w), dtype=np.int32)
-    ys, xs = np.nonzero(mag)
-    flat_theta = theta.ravel().tolist()
-    free = set((ys * w + xs).tolist())
-    steps = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx]
-    flat = labels.ravel()
-    groups = 0
-    half_pi = math.pi / 2
-    for seed in (ys * w + xs).tolist():
-        if seed not in free:
-            continue
-        groups += 1
-        free.discard(seed)
-        flat[seed] = groups
-        here, turned = seed, 0.0
-        while turned <= half_pi:
-            y, x = divmod(here, w)
-            best, best_d = -1, 4.0
-            t0 = flat_theta[here]
-            for dy, dx in steps:
-                yy, xx = y + dy, x + dx
-                if 0 <= yy < h and 0 <= xx < w:
-                    nxt = yy * w + xx
-                    if nxt in free:
-                        d = abs(flat_theta[nxt] - t0)
-                        d = min(d, math.pi - d)
-                        if d < best_d:
-                            best, best_d = nxt, d
-            if best < 0:
-                break
-            turned += best_d
-            if turned > half_pi:
-                break
-            free.discard(best)
-            flat[best] = groups
-            here = best
-    return labels, groups
+    pi/2. Returns (labels (H, W) int32 with group id + 1, number of groups). Compiled
+    (:func:`object_boost.proposal_kernels.chain_labels`)."""
+    labels, groups = chain_labels(np.ascontiguousarray(mag, dtype=np.float32),
+                                  np.ascontiguousarray(theta, dtype=np.float32))
+    return labels, int(groups)
 
 
-def edge_groups(mag: np.ndarray, theta: np.ndarray, gamma: float = 2.0) -> EdgeGroups:
-    """Group edge pixels into contour chains and link touching chains by affinity."""
+def edge_groups(mag: np.ndarray, theta: np.ndarray, gamma: float = 2.0,
+                max_groups: int | None = None) -> EdgeGroups:
+    """Group edge pixels into contour chains and link touching chains by affinity.
+
+    ``max_groups``: keep only that many groups, the largest summed magnitude first (ties:
+    the first found); the pixels of the others are no group (label 0).
+    """
     h, w = mag.shape
     labels, g = _chain_labels(mag, theta)
+    if max_groups is not None and g > max_groups:
+        ys, xs = np.nonzero(labels)
+        ids = labels[ys, xs].astype(np.int64) - 1
+        total = np.bincount(ids, weights=mag[ys, xs].astype(np.float64), minlength=g)
+        kept = np.sort(np.argsort(-total, kind='stable')[:max_groups])
+        relabel = np.zeros(g + 1, dtype=np.int32)
+        relabel[kept + 1] = np.arange(1, len(kept) + 1, dtype=np.int32)
+        labels = relabel[labels]
+        g = len(kept)
     if g == 0:
         empty = np.zeros((0, 2), np.int64)
         return EdgeGroups(labels, np.zeros(0), np.zeros((0, 4), np.int64), empty,
@@ -361,31 +347,21 @@ def select_candidates(boxes: np.ndarray, scores: np.ndarray, count: int) -> np.n
 
 def score_boxes(boxes: np.ndarray, groups: EdgeGroups, integral: np.ndarray,
                 kappa: float) -> np.ndarray:
-    """The EdgeBoxes score h_b^in of each box (see the module docstring)."""
+    """The EdgeBoxes score h_b^in of each box (see the module docstring); compiled, each box
+    visits only the groups that overlap it
+    (:func:`object_boost.proposal_kernels.enclosed_mass`)."""
     if len(groups) == 0 or len(boxes) == 0:
         return np.zeros(len(boxes))
-    gx0, gy0, gx1, gy1 = (groups.bbox[:, k][None, :] for k in range(4))
-    m = groups.magnitude
-    pi, pj = groups.pairs[:, 0], groups.pairs[:, 1]
-    if len(pi):
-        starts = np.flatnonzero(np.r_[True, pi[1:] != pi[:-1]])
-        targets = pi[starts]
-    out = np.empty(len(boxes))
-    for lo in range(0, len(boxes), _CHUNK):
-        b = boxes[lo:lo + _CHUNK]
-        x0, y0, x1, y1 = (b[:, k][:, None] for k in range(4))
-        inside = (gx0 >= x0) & (gx1 < x1) & (gy0 >= y0) & (gy1 < y1)
-        overlap = (gx1 >= x0) & (gx0 < x1) & (gy1 >= y0) & (gy0 < y1)
-        reach = (overlap & ~inside).astype(np.float32)  # 1 on straddling groups
-        if len(pi):
-            for _ in range(_PROPAGATION_STEPS):
-                spread = np.maximum.reduceat(reach[:, pj] * groups.affinity, starts, axis=1)
-                reach[:, targets] = np.maximum(reach[:, targets], spread)
-                reach *= overlap  # chains run through groups that touch the box only
-        weight = np.where(inside, 1.0 - reach, 0.0)
-        out[lo:lo + _CHUNK] = weight @ m
+    pi = groups.pairs[:, 0]
+    offsets = np.searchsorted(pi, np.arange(len(groups) + 1)).astype(np.int64)
+    mass = enclosed_mass(np.ascontiguousarray(boxes, dtype=np.int64),
+                         np.ascontiguousarray(groups.bbox, dtype=np.int64),
+                         np.ascontiguousarray(groups.magnitude, dtype=np.float64), offsets,
+                         np.ascontiguousarray(groups.pairs[:, 1], dtype=np.int64),
+                         np.ascontiguousarray(groups.affinity, dtype=np.float32),
+                         _PROPAGATION_STEPS)
     inner = _box_sums(integral, _inner_boxes(boxes))
-    return (out - inner) / _perimeter_norm(boxes, kappa)
+    return (mass - inner) / _perimeter_norm(boxes, kappa)
 
 
 def refine_boxes(boxes: np.ndarray, scores: np.ndarray, groups: EdgeGroups,
@@ -461,7 +437,7 @@ def propose(image: np.ndarray, settings: ProposalSettings | None = None) -> Prop
     empty = Proposals(np.zeros((0, 4)), np.zeros(0))
     if not mag.any():
         return empty
-    groups = edge_groups(mag, theta, settings.gamma)
+    groups = edge_groups(mag, theta, settings.gamma, settings.max_groups)
     integral = cv2.integral(mag.astype(np.float64))
     boxes = candidate_boxes(work_w, work_h, settings)
     if not len(boxes):
