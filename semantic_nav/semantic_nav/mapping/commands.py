@@ -114,7 +114,7 @@ def _cmd_map_carmen(args: argparse.Namespace) -> int:
     mapper = SemanticMapper(config, labels, log=messages.append if not args.verbose else
                             (lambda m: print(m, file=sys.stderr)))
     start = time.perf_counter()
-    with Progress(len(log.scans), 'mapping') as bar:
+    with Progress(len(log.scans), 'mapping', unit='scan') as bar:
         feed_carmen(mapper, log, bar)
     seconds = time.perf_counter() - start
     smap = mapper.snapshot()
@@ -160,9 +160,15 @@ def _cmd_map_carmen(args: argparse.Namespace) -> int:
 def _cmd_optimize_graph(args: argparse.Namespace) -> int:
     try:
         data = read_pose_graph(args.graph)
-        report = optimize_graph(data, max_iterations=args.max_iterations,
-                                linear_solver=args.solver, max_condition=args.max_condition,
-                                warn=lambda m: print(f'warning: {m}', file=sys.stderr))
+        with Progress(args.max_iterations, 'Gauss-Newton') as bar:
+            def iteration(_: int, chi2: float) -> None:
+                bar.update(1)
+                bar.set_postfix(f'chi2 {chi2:.6g}')
+
+            report = optimize_graph(data, max_iterations=args.max_iterations,
+                                    linear_solver=args.solver, max_condition=args.max_condition,
+                                    warn=lambda m: print(f'warning: {m}', file=sys.stderr),
+                                    on_iteration=iteration)
     except (GraphFileError, PoseGraphError) as exc:
         print(f'semantic-nav: error: {exc}', file=sys.stderr)
         return 2

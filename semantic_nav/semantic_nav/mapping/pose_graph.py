@@ -415,8 +415,12 @@ def information_condition(info: np.ndarray) -> float:
 
 def optimize_graph(data: PoseGraphData, max_iterations: int = 50, tolerance: float = 1e-9,
                    max_condition: float = 1e8, linear_solver: str = 'auto',
-                   warn: Callable[[str], None] | None = None) -> OptimizationReport:
+                   warn: Callable[[str], None] | None = None,
+                   on_iteration: Callable[[int, float], None] | None = None
+                   ) -> OptimizationReport:
     """Gauss-Newton on a pose-graph file with its own information matrices.
+
+    ``on_iteration(iteration, chi2)`` is called after each iteration (a progress bar).
 
     The first vertex (or every ``FIX`` vertex) is held by a tight prior. ``linear_solver``:
     ``auto`` (Cholesky, or QR when an information matrix is worse conditioned than
@@ -480,10 +484,13 @@ def optimize_graph(data: PoseGraphData, max_iterations: int = 50, tolerance: flo
         except RuntimeError as exc:
             if solver == 'cholesky':
                 note(f'Cholesky failed ({_first_line(exc)}); retrying with QR')
-                return optimize_graph(data, max_iterations, tolerance, max_condition, 'qr', warn)
+                return optimize_graph(data, max_iterations, tolerance, max_condition, 'qr', warn,
+                                      on_iteration)
             raise PoseGraphError(f'Gauss-Newton failed: {_first_line(exc)}') from exc
         current = gtsam.Values(optimizer.values())  # a copy: the optimiser reuses its own
         error = graph.error(current)
+        if on_iteration is not None:
+            on_iteration(iterations, 2.0 * error)
         if not math.isfinite(error):
             break
         if error < best_error:
