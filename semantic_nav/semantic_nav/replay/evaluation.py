@@ -114,8 +114,11 @@ class AreaAccuracy:
 
 
 def map_area_accuracy(smap: SemanticMap, plan: FloorPlanTruth,
-                      world_from_map: Pose2D | None = None) -> AreaAccuracy:
-    """Compare ``smap.label_map()`` with the floor plan on the map's free cells.
+                      world_from_map: Pose2D | None = None,
+                      label_grid: np.ndarray | None = None) -> AreaAccuracy:
+    """Compare ``smap.label_map()`` (or ``label_grid``, (H, W) class indices of the map's
+    classes with -1 for none, e.g. the room layer's) with the floor plan on the map's free
+    cells.
 
     ``world_from_map`` places the map frame in the floor plan's frame; by default the robot's
     start pose (the mapper anchors its ``map`` frame at the first pose).
@@ -132,7 +135,8 @@ def map_area_accuracy(smap: SemanticMap, plan: FloorPlanTruth,
     # map class index -> floor-plan class index by name (-1 if the plan lacks the class)
     to_plan = np.array([plan.classes.index(n) if n in plan.classes else -1
                         for n in smap.labels.names] + [-2], dtype=np.int64)
-    labels = smap.label_map()[rows, cols].astype(np.int64)
+    grid = smap.label_map() if label_grid is None else np.asarray(label_grid)
+    labels = grid[rows, cols].astype(np.int64)
     predicted = np.where(labels == UNKNOWN, -2, to_plan[labels])
     has_truth = true >= 0
     has_label = predicted != -2
