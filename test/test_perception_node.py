@@ -146,3 +146,51 @@ def test_missing_weights_fail_at_start_with_a_clear_error(ros_context, tmp_path)
     with pytest.raises(ModelFileError, match='not found'):
         PlaceCategorizerNode(context=ros_context, parameter_overrides=[
             Parameter('weights', value=str(tmp_path / 'none.caffemodel'))])
+
+
+def _broken_forest_bytes(good: bytes) -> bytes:
+    """A forest file whose metadata member is not in .npy format."""
+    import io
+    import zipfile
+    out = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(good)) as src, zipfile.ZipFile(out, 'w') as dst:
+        for info in src.infolist():
+            dst.writestr(info.filename,
+                         b'garbage' if info.filename == 'metadata.npy' else src.read(info))
+    return out.getvalue()
+
+
+def test_broken_classifier_files_are_skipped_and_diagnosed(ros_context, weights, tmp_path):
+    from semantic_perception.forests import (
+        ForestParams,
+        forest_to_bytes,
+        save_forest,
+        train_forest,
+    )
+
+    rng = np.random.default_rng(3)
+    good = train_forest('elevator', rng.normal(1, 1, (20, 32)), rng.normal(0, 1, (40, 32)),
+                        ForestParams(n_trees=3))
+    save_forest(good, tmp_path)
+    (tmp_path / 'broken.forest.npz').write_bytes(_broken_forest_bytes(forest_to_bytes(good)))
+    node, peer, executor = _setup(ros_context, weights, classifier_dir=str(tmp_path),
+                                  classifier_poll_period_s=0.1)
+    try:
+        # the node started, loaded the good forest and counted the broken one
+        assert set(node.classifiers.forests) == {'elevator'}
+        assert node.health.rejected['classifier'] == 1
+        assert 'broken.forest.npz' in node.health.last_problem['classifier']
+        values = {kv.key: kv.value for kv in node.health.status().values}
+        assert values['rejected/classifier'] == '1'
+        # a file broken while running is reported once, by the periodic rescan
+        (tmp_path / 'cut.forest.npz').write_bytes(forest_to_bytes(good)[:50])
+        assert spin_until(executor, lambda: node.health.rejected['classifier'] >= 2)
+        assert 'cut.forest.npz' in node.health.last_problem['classifier']
+        for _ in range(5):
+            executor.spin_once(timeout_sec=0.1)
+        assert node.health.rejected['classifier'] == 2
+        assert set(node.classifiers.forests) == {'elevator'}
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        peer.destroy_node()

@@ -170,6 +170,31 @@ def test_classify_folders_to_csv(world, capsys, tmp_path):
     assert feats.shape == (20, 32) and source.split(':')[2:4] == ['fc7', '32']
 
 
+def test_classify_skips_a_broken_classifier_with_one_line(world, capsys, tmp_path):
+    """A forest file whose metadata member is not .npy (it used to raise AttributeError and
+    print a traceback): one line about it, the other forests still used, no traceback."""
+    import shutil
+    import zipfile
+    root = world['root']
+    classifiers = tmp_path / 'classifiers'
+    shutil.copytree(root / 'classifiers', classifiers)
+    broken = io.BytesIO()
+    with zipfile.ZipFile(classifiers / 'garage.forest.npz') as src, \
+            zipfile.ZipFile(broken, 'w') as dst:
+        for info in src.infolist():
+            data = b'{"no": "npy"}' if info.filename == 'metadata.npy' else src.read(info)
+            dst.writestr(info.filename, data)
+    (classifiers / 'garage.forest.npz').write_bytes(broken.getvalue())
+    code, out, err = _run(capsys, 'classify', root / 'bright', '--weights',
+                          root / 'places205.caffemodel', '--places-config',
+                          root / 'places.yaml', '--classifiers', classifiers, '--quiet')
+    assert code == 0 and 'Traceback' not in err
+    about = [line for line in err.splitlines() if 'garage.forest.npz' in line]
+    assert len(about) == 1 and "member 'metadata' is not in .npy format" in about[0]
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert {r['map_label'] for r in rows} == {'elevator'}  # the good forest is in use
+
+
 def test_classify_errors_are_clear(world, capsys, tmp_path):
     code, _, err = _run(capsys, 'classify', world['root'] / 'dark')
     assert code == 2 and 'no weight file given' in err

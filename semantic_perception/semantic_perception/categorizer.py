@@ -193,13 +193,16 @@ def load_domain(cfg: DomainConfig) -> LabelSet:
 
 
 def build_categorizer(cfg: PerceptionConfig, model: NetworkModel | None = None,
-                      log: Callable[[str], None] | None = None
+                      log: Callable[[str], None] | None = None,
+                      on_classifier_error: Callable[[str], None] | None = None
                       ) -> tuple[PlaceCategorizer, ForestDirectory | None]:
     """A categorizer (and its classifier directory, already scanned) from the configuration.
 
-    Classifier files that fail to load are reported through ``log`` and skipped.
+    Classifier files that fail to load are skipped and reported once each through
+    ``on_classifier_error`` (default: ``log``); the other forests load.
     """
     log = log or (lambda message: None)
+    on_classifier_error = on_classifier_error or log
     model = model if model is not None else load_model(cfg.network)
     labels = load_domain(cfg.domain)
     directory = None
@@ -207,7 +210,7 @@ def build_categorizer(cfg: PerceptionConfig, model: NetworkModel | None = None,
     if cfg.classifiers.directory:
         directory = ForestDirectory(cfg.classifiers.directory, model.feature_dim)
         for problem in directory.scan().errors:
-            log(problem)
+            on_classifier_error(problem)
         forests = directory.forests
     categorizer = PlaceCategorizer(
         model, labels, stay_probability=cfg.stay_probability, mode=cfg.mode,

@@ -21,8 +21,10 @@ import json
 import math
 import os
 import re
+import struct
 import time
 import zipfile
+import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -333,23 +335,68 @@ def save_forest(forest: OneVsAllForest, directory: str | os.PathLike) -> Path:
     return path
 
 
-def load_forest(path: str | os.PathLike) -> OneVsAllForest:
-    """Read and validate a forest file (arrays only: ``allow_pickle=False``)."""
-    path = Path(path)
+#: Largest member a classifier or feature file may declare [bytes] (uncompressed): far above
+#: any real forest (100 trees of a few thousand nodes) or feature file (30,000 x 4096 float32),
+#: low enough that a forged size cannot make the loader allocate without bound.
+MAX_MEMBER_BYTES = 1 << 31
+
+
+def read_npz_arrays(path: Path, raw: bytes | None = None,
+                    what: str = 'classifier file') -> dict[str, np.ndarray]:
+    """The members of an ``.npz`` file as arrays, or ForestError naming ``path`` and the
+    problem: not a zip archive, truncated, a CRC mismatch, a member that is not in ``.npy``
+    format, an object (pickled) array, a member larger than :data:`MAX_MEMBER_BYTES`.
+
+    Nothing is unpickled (``allow_pickle=False``): a file can never run code.
+    """
     try:
-        raw = path.read_bytes()
+        source = io.BytesIO(raw) if raw is not None else path.open('rb')
     except OSError as exc:
         raise ForestError(f'{path}: cannot read: {exc.strerror or exc}') from None
-    try:
-        with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
-            data = {k: npz[k] for k in npz.files}
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise ForestError(f'{path}: not a classifier file (truncated or corrupt: {exc})'
-                          ) from None
+    arrays: dict[str, np.ndarray] = {}
+    with source:
+        try:
+            with zipfile.ZipFile(source) as archive:
+                infos = archive.infolist()
+                for info in infos:
+                    if info.file_size > MAX_MEMBER_BYTES:
+                        raise ForestError(f'{path}: member {info.filename!r} declares '
+                                          f'{info.file_size} bytes (at most '
+                                          f'{MAX_MEMBER_BYTES})')
+            source.seek(0)
+            with np.load(source, allow_pickle=False) as npz:
+                for key in npz.files:
+                    value = npz[key]
+                    if not isinstance(value, np.ndarray):
+                        raise ForestError(f'{path}: member {key!r} is not in .npy format')
+                    arrays[key] = value
+        except ForestError:
+            raise
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, KeyError,
+                NotImplementedError, RuntimeError, TypeError, OverflowError, MemoryError,
+                struct.error) as exc:
+            # everything the zip, deflate and .npy readers raise on damaged bytes
+            detail = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+            raise ForestError(f'{path}: not a {what} (truncated or corrupt: '
+                              f'{detail})') from None
+    return arrays
+
+
+def load_forest(path: str | os.PathLike) -> OneVsAllForest:
+    """Read and validate a forest file (arrays only: ``allow_pickle=False``).
+
+    Every problem -- unreadable, not a zip, truncated, a member not in ``.npy`` format or
+    missing or extra, a wrong dtype or shape, arrays whose lengths disagree, NaN thresholds,
+    indices that would not end in a leaf -- raises ForestError naming the file.
+    """
+    path = Path(path)
+    data = read_npz_arrays(path)
     expected = {'format', 'version', 'name', 'feature_dim', 'metadata', *_ARRAYS}
     if set(data) != expected:
-        raise ForestError(f'{path}: not a one-vs-all forest file (members '
-                          f'{sorted(data)}, expected {sorted(expected)})')
+        missing = sorted(expected - set(data))
+        extra = sorted(set(data) - expected)
+        raise ForestError(f'{path}: not a one-vs-all forest file (missing members '
+                          f'{missing}, unexpected {extra})')
     for key, kind in (('format', 'U'), ('version', 'i'), ('name', 'U'), ('feature_dim', 'i'),
                       ('metadata', 'U')):
         if data[key].ndim != 0 or data[key].dtype.kind != kind:
@@ -369,11 +416,12 @@ def load_forest(path: str | os.PathLike) -> OneVsAllForest:
     kinds = {'left': 'i', 'right': 'i', 'feature': 'i', 'roots': 'i', 'threshold': 'f',
              'value': 'f'}
     for key, kind in kinds.items():
-        if data[key].dtype.kind != kind:
-            raise ForestError(f'{path}: {key} has dtype {data[key].dtype}')
+        if data[key].dtype.kind != kind or data[key].dtype.itemsize > 8:
+            raise ForestError(f'{path}: {key} has dtype {data[key].dtype} (expected '
+                              f'{"integers" if kind == "i" else "floats"})')
     try:
         metadata = json.loads(str(data['metadata']))
-    except json.JSONDecodeError as exc:
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise ForestError(f'{path}: metadata is not JSON ({exc})') from None
     if not isinstance(metadata, dict):
         raise ForestError(f'{path}: metadata must be a JSON object')
@@ -439,6 +487,10 @@ class ForestDirectory:
                 errors.append(str(exc))
                 self._failed[name] = stamp
                 continue
+            except Exception as exc:  # a loader bug must not hide the other forests
+                errors.append(f'{path}: cannot load ({type(exc).__name__}: {exc})')
+                self._failed[name] = stamp
+                continue
             (updated if name in self.forests else added).append(name)
             self.forests[name] = forest
             self._stamps[name] = stamp
@@ -469,19 +521,27 @@ def save_features(path: str | os.PathLike, features: np.ndarray, sources: list[s
 
 def load_features(path: str | os.PathLike) -> tuple[np.ndarray, str]:
     """Read a feature file written by :func:`save_features` (or any ``.npz`` with a 2-D
-    ``features`` array): returns ``(features (N, D) float32, feature_source)``."""
+    ``features`` array): returns ``(features (N, D) float32, feature_source)``.
+
+    ForestError naming the file for every problem (see :func:`read_npz_arrays`; no
+    ``features`` member, not a non-empty 2-D float array, NaN or infinite values, a
+    ``feature_source`` that is not a string).
+    """
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            if 'features' not in npz.files:
-                raise ForestError(f'{path}: no "features" array (members: {npz.files})')
-            features = np.asarray(npz['features'], dtype=np.float32)
-            source = str(npz['feature_source']) if 'feature_source' in npz.files else ''
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise ForestError(f'{path}: not a feature file ({exc})') from None
-    if features.ndim != 2 or features.shape[0] == 0:
+    data = read_npz_arrays(path, what='feature file')
+    if 'features' not in data:
+        raise ForestError(f'{path}: no "features" array (members: {sorted(data)})')
+    raw = data['features']
+    if raw.dtype.kind != 'f':
+        raise ForestError(f'{path}: features have dtype {raw.dtype} (expected floats)')
+    if raw.ndim != 2 or raw.shape[0] == 0 or raw.shape[1] == 0:
         raise ForestError(f'{path}: features must be a non-empty (N, D) array, got '
-                          f'{features.shape}')
+                          f'{raw.shape}')
+    features = np.asarray(raw, dtype=np.float32)
     if not np.all(np.isfinite(features)):
         raise ForestError(f'{path}: features contain NaN or infinite values')
-    return features, source
+    source = data.get('feature_source')
+    if source is not None and (source.ndim != 0 or source.dtype.kind != 'U'):
+        raise ForestError(f'{path}: feature_source must be a string, got {source.dtype} '
+                          f'{source.shape}')
+    return features, str(source) if source is not None else ''

@@ -129,6 +129,13 @@ class NodeHealth:
         else:
             self._suppressed[kind] += 1
 
+    def count_rejected(self, kind: str, problem: str, n: int = 1) -> None:
+        """Count ``n`` dropped inputs of ``kind`` whose problem the caller has already logged
+        once (e.g. one warning per broken classifier file), without logging it again."""
+        self.rejected[kind] += n
+        self.last_problem[kind] = problem
+        self._errors_since_publish += n
+
     def unexpected(self, kind: str, exc: BaseException) -> None:
         """Count and log (with its traceback) an exception a callback did not expect, so a bug
         or a resource problem in one input never stops the node; counted as ``<kind>_error``."""

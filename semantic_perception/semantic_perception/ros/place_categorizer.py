@@ -155,8 +155,8 @@ class PlaceCategorizerNode(Node):
         self.health = NodeHealth(self)
         log = self.get_logger()
         self.categorizer: PlaceCategorizer
-        self.categorizer, self.classifiers = build_categorizer(self.config,
-                                                               log=log.warning)
+        self.categorizer, self.classifiers = build_categorizer(
+            self.config, log=log.warning, on_classifier_error=self._classifier_problem)
         log.info(self.categorizer.model.describe())
         log.info(f'domain {self.categorizer.label_set.domain!r}: '
                  f'{", ".join(self.categorizer.labels)}; forests: '
@@ -241,10 +241,16 @@ class PlaceCategorizerNode(Node):
         except Exception as exc:  # a broken file in the directory must not stop the node
             self.health.unexpected('classifier', exc)
 
+    def _classifier_problem(self, problem: str) -> None:
+        """One warning per broken classifier file (a file is reported again only once it
+        changes), counted in the diagnostics as ``rejected/classifier``."""
+        self.get_logger().warning(f'classifier skipped: {problem}')
+        self.health.count_rejected('classifier', problem)
+
     def _rescan_classifiers(self) -> None:
         scan = self.classifiers.scan()
         for problem in scan.errors:
-            self.health.reject('classifier', problem)
+            self._classifier_problem(problem)
         if not scan.changed:
             return
         try:
