@@ -66,10 +66,17 @@ classifier:
   categories: ''          # '' = the shipped synset_words.txt (1000 ImageNet synsets)
   mean: ''                # '' = the weights' convention; "B,G,R" (0-255) or a .binaryproto
   device: cpu             # cpu | cuda
-  batch_size: 50          # crops per forward pass
-  precision: auto         # auto: bfloat16 where the CPU computes it natively (AMX /
-                          # AVX512-BF16), else float32 | float32 (exact) | bfloat16
+  batch_size: 50          # crops per forward pass (bench/object_boost.py measures the choice)
+  precision: float32      # float32 (exact) | bfloat16 | auto (bfloat16 where the CPU
+                          # computes it natively: AMX / AVX512-BF16)
+  inference: exact        # exact: every box crop through the whole network | shared_trunk:
+                          # conv trunk once per frame, boxes read off conv5 (faster, approximate;
+                          # agreement figures in docs/object_boost.md)
+  preprocessing: auto     # auto: the weights' reference recipe on each crop (torchvision for
+                          # alexnet-owt, caffe for .caffemodel) | squeeze (R-CNN warp) | ...
+  trunk_sides: [320, 640] # shared_trunk: long side of each image-pyramid level [px]
 
 detections:
   top_k: 5                # classes reported per box, before and after boosting
   context: 0.1            # margin around each box before cropping, fraction of its size
+  dedup_iou: 0.9          # a box with IoU > this with a better one is merged into it

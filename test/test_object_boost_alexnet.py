@@ -47,17 +47,21 @@ def test_torchvision_alexnet_is_the_perception_network(torchvision_weights):
     assert classifier.categories.names == imagenet_categories().names
     probs = classifier.predict(CROPS)
     assert probs.shape == (3, 1000) and np.allclose(probs.sum(axis=1), 1.0, atol=1e-5)
-    # what the perception loader gives for warped ("squeeze") crops (the batch split differs,
-    # so float32 rounding may too)
-    direct = load_network(torchvision_weights).predict(CROPS, 'squeeze').prob
+    # what the perception loader gives with torchvision's recipe on each crop (the batch
+    # split differs, so float32 rounding may too)
+    assert classifier.recipe == 'torchvision'
+    direct = load_network(torchvision_weights).predict(CROPS, 'torchvision').prob
     np.testing.assert_allclose(probs, direct, rtol=1e-5, atol=1e-8)
-    other = load_network(torchvision_weights).predict(CROPS, 'center_crop').prob
-    assert not np.allclose(probs, other, rtol=1e-3)  # the mode matters: crops are warped
+    other = load_network(torchvision_weights).predict(CROPS, 'squeeze').prob
+    assert not np.allclose(probs, other, rtol=1e-3)  # the recipe matters
+    warped = load_classifier(ClassifierSpec(torchvision_weights, preprocessing='squeeze'))
+    np.testing.assert_allclose(warped.predict(CROPS), other, rtol=1e-5, atol=1e-8)
 
 
 def test_caffenet_uses_the_imagenet_mean_and_bgr(caffe_weights):
     classifier = load_classifier(ClassifierSpec(caffe_weights, format='caffe',
-                                                precision='float32'))
+                                                precision='float32', preprocessing='squeeze'))
+    assert load_classifier(ClassifierSpec(caffe_weights)).recipe == 'caffe'
     spec = classifier.model.spec
     assert spec.channel_order == 'BGR' and spec.size == (227, 227)
     np.testing.assert_allclose(spec.mean, IMAGENET_BGR_MEAN, rtol=1e-6)
@@ -75,11 +79,12 @@ def test_caffenet_uses_the_imagenet_mean_and_bgr(caffe_weights):
     assert classifier.predict(CROPS).shape == (3, 1000)
 
 
-def test_default_precision_follows_the_cpu(torchvision_weights):
+def test_default_precision_is_exact_float32(torchvision_weights):
     from semantic_perception.network.model import native_bfloat16
     model = load_classifier(ClassifierSpec(torchvision_weights)).model
-    assert model.requested_precision == 'auto'
-    assert model.precision == ('bfloat16' if native_bfloat16() else 'float32')
+    assert model.requested_precision == 'float32' and model.precision == 'float32'
+    auto = load_classifier(ClassifierSpec(torchvision_weights, precision='auto')).model
+    assert auto.precision == ('bfloat16' if native_bfloat16() else 'float32')
 
 
 def test_bfloat16_is_close_to_float32(torchvision_weights):

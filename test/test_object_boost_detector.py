@@ -26,7 +26,7 @@ from object_boost.classifier import (
 )
 from object_boost.detector import ObjectBooster, check_boxes, crop_boxes
 from object_boost.priors import MissingPriorError
-from object_boost.proposals import ProposalError, box_iou
+from object_boost.proposals import ProposalError, ProposalSettings, box_iou
 from semantic_perception.categories import parse_category_text
 from semantic_perception.common.posterior import PlacePosterior
 
@@ -90,13 +90,52 @@ def test_external_boxes(priors, fake):
     assert len(result) == 2 and np.isnan(result.proposal_scores).all()
     np.testing.assert_array_equal(result.boxes[1], [0, 0, 120, 30])  # clipped to the image
     assert result.categories.names[result.top(1).after[0, 0]] == REFRIGERATOR
-    with pytest.raises(ProposalError, match='box 0 .* zero size'):
-        booster.detect(image, boxes=[[130, 10, 140, 20]])
+    outside = booster.detect(image, boxes=[[130, 10, 140, 20]])   # wholly outside
+    assert len(outside) == 0 and outside.discarded == 1
     with pytest.raises(ProposalError, match=r'shape \(N, 4\)'):
         check_boxes([[1, 2, 3]], 10, 10)
     with pytest.raises(ProposalError, match='NaN'):
         check_boxes([[1, 2, np.nan, 4]], 10, 10)
     assert len(booster.detect(image, boxes=np.zeros((0, 4)))) == 0
+
+
+def test_degenerate_duplicate_and_too_many_boxes(priors, fake):
+    image = np.zeros((100, 120, 3), np.uint8)
+    image[10:50, 20:60] = fake.palette[REFRIGERATOR]
+    booster = ObjectBooster(fake, priors, ProposalSettings(max_boxes=100))
+    boxes = [[20, 10, 60, 50], [20, 10, 20, 50],     # a box, then one of zero width
+             [20.5, 10, 60, 50.5],                   # near-identical to the first: merged
+             [60, 50, 20, 10],                       # inverted: no area
+             [-50, -50, -10, -10],                   # outside
+             [0, 0, 120, 100]]
+    result = booster.detect(image, place='kitchen', boxes=boxes)
+    np.testing.assert_array_equal(result.boxes, [[20, 10, 60, 50], [0, 0, 120, 100]])
+    assert result.discarded == 4
+    # 10,000 boxes: capped at max_boxes, in the given order (no scores), never all classified
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(0, 100, (10000, 2))
+    many = np.concatenate([xy, xy + rng.uniform(2, 40, (10000, 2))], axis=1)
+    fake.calls.clear()
+    result = booster.detect(image, place='kitchen', boxes=many)
+    assert len(result) == 100 and result.discarded == 9900 and sum(fake.calls) == 100
+    assert (result.after.shape == (100, 1000))
+    # tiny images: no proposals, or a 1 px box classified from a 1 px crop
+    tiny = np.full((1, 1, 3), 200, np.uint8)
+    assert len(booster.detect(tiny, place='kitchen')) == 0
+    assert len(booster.detect(tiny, place='kitchen', boxes=[[0, 0, 1, 1]])) == 1
+    assert len(booster.detect(np.zeros((3, 2, 3), np.uint8))) == 0
+
+
+def test_select_boxes_rule():
+    from object_boost.detector import select_boxes
+    boxes = np.array([[0, 0, 10, 10], [0, 0, 10, 10.5], [0, 0, 10, 20], [50, 50, 60, 60.]])
+    scores = np.array([0.5, 0.9, 0.7, 0.1])
+    # IoU(0, 1) = 0.95 > 0.9: the better-scored box 1 stands for both
+    np.testing.assert_array_equal(select_boxes(boxes, scores, 0.9, 10), [1, 2, 3])
+    np.testing.assert_array_equal(select_boxes(boxes, scores, 0.9, 2), [1, 2])
+    np.testing.assert_array_equal(select_boxes(boxes, scores, 1.0, 10), [1, 2, 0, 3])
+    unscored = np.full(4, np.nan)
+    np.testing.assert_array_equal(select_boxes(boxes, unscored, 0.9, 10), [0, 2, 3])
 
 
 def test_crops_get_context_and_never_vanish():

@@ -24,12 +24,19 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from semantic_perception.categories import CategoryList, load_category_file, parse_category_text
+from semantic_perception.perception_config import MODES as PREPROCESSING_MODES
 from semantic_perception.perception_config import PRECISIONS
 
 #: The class axis of every object prior: ILSVRC-2012, as AlexNet / CaffeNet order it.
 IMAGENET_CLASSES = 1000
 FORMATS = ('auto', 'torchvision', 'caffe')
 DEVICES = ('cpu', 'cuda')
+#: How boxes are classified: ``exact`` per-crop, or ``shared_trunk`` (one conv trunk a frame).
+INFERENCE_MODES = ('exact', 'shared_trunk')
+#: Long sides [px] of the shared trunk's image pyramid (see object_boost.shared_trunk).
+DEFAULT_SIDES = (320, 640)
+#: The reference recipe of each weight family (``preprocessing: auto``), applied per crop.
+REFERENCE_RECIPES = {'torchvision': 'torchvision', 'caffe': 'caffe'}
 #: Per-channel BGR mean (0-255) of ILSVRC-2012 training images, the mean BVLC's CaffeNet
 #: subtracts (channel averages of Caffe's ``ilsvrc_2012_mean.npy``).
 IMAGENET_BGR_MEAN = (104.00698793, 116.66876762, 122.67891434)
@@ -149,9 +156,16 @@ class ClassifierSpec:
             BVLC per-channel BGR mean), ``'B,G,R'`` values (0-255), or a ``.binaryproto`` file.
         device: ``cpu`` or ``cuda``.
         batch_size: crops per forward pass.
-        precision: ``auto`` (bfloat16 on CPUs that compute it natively, else float32),
-            ``float32`` (exact) or ``bfloat16`` (several times faster on CPUs with AMX /
-            AVX-512-BF16; probabilities differ by up to ~0.005 on random weights).
+        precision: ``float32`` (exact, the default), ``bfloat16`` (faster on CPUs with AMX /
+            AVX-512-BF16; outputs deviate, see docs/object_boost.md) or ``auto`` (bfloat16
+            where the CPU computes it natively, else float32).
+        inference: ``exact`` (every box crop through the whole network, the default) or
+            ``shared_trunk`` (conv trunk once per frame, each box read off conv5:
+            :mod:`object_boost.shared_trunk`; faster, approximate).
+        preprocessing: ``auto`` (the weights' reference recipe applied to each crop:
+            ``torchvision`` for ``alexnet-owt``, ``caffe`` for ``.caffemodel``) or any mode
+            of the perception package (``squeeze``: the R-CNN warp, the former default).
+        trunk_sides: long side [px] of each image-pyramid level of ``shared_trunk``.
     """
 
     weights: Path | None = None
@@ -161,9 +175,23 @@ class ClassifierSpec:
     mean: str = ''
     device: str = 'cpu'
     batch_size: int = 50
-    precision: str = 'auto'
+    precision: str = 'float32'
+    inference: str = 'exact'
+    preprocessing: str = 'auto'
+    trunk_sides: tuple[int, ...] = DEFAULT_SIDES
 
     def __post_init__(self):
+        if self.inference not in INFERENCE_MODES:
+            raise ValueError(f'classifier inference must be one of '
+                             f'{", ".join(INFERENCE_MODES)}, got {self.inference!r}')
+        if self.preprocessing not in PREPROCESSING_MODES:
+            raise ValueError(f'classifier preprocessing must be one of '
+                             f'{", ".join(PREPROCESSING_MODES)}, got {self.preprocessing!r}')
+        sides = tuple(int(v) for v in self.trunk_sides)
+        if not sides or len(sides) > 6 or any(v < 32 or v > 4096 for v in sides):
+            raise ValueError('classifier trunk_sides must be 1 to 6 sides in [32, 4096] px, '
+                             f'got {list(self.trunk_sides)}')
+        object.__setattr__(self, 'trunk_sides', sides)
         if self.format not in FORMATS:
             raise ValueError(f'classifier format must be one of {", ".join(FORMATS)}, '
                              f'got {self.format!r}')
@@ -229,19 +257,45 @@ def load_classifier(spec: ClassifierSpec) -> ObjectClassifier:
 
 class AlexNetClassifier:
     """The perception package's network (:func:`semantic_perception.network.load_network`)
-    as an :class:`ObjectClassifier`: crops are warped to the network input (``squeeze``, as
-    R-CNN warps proposals) with the weights' own mean and channel order."""
+    as an :class:`ObjectClassifier`, exact: each crop is prepared by ``recipe`` (a
+    preprocessing mode of the perception package; by default the weights' reference recipe,
+    applied to the crop as if it were the whole image) and batched ``batch_size`` at a time."""
 
-    def __init__(self, model, categories: CategoryList, batch_size: int):
+    def __init__(self, model, categories: CategoryList, batch_size: int,
+                 recipe: str = 'squeeze'):
         self.model = model
         self.categories = categories
         self.batch_size = batch_size
+        self.recipe = recipe
 
     def predict(self, crops: Sequence[np.ndarray]) -> np.ndarray:
-        return self.model.predict(list(crops), mode='squeeze', batch_size=self.batch_size).prob
+        return self.model.predict(list(crops), mode=self.recipe,
+                                  batch_size=self.batch_size).prob
 
     def describe(self) -> str:
-        return self.model.describe()
+        return f'{self.model.describe()}; exact per-crop, recipe {self.recipe}'
+
+
+class SharedTrunkClassifier(AlexNetClassifier):
+    """:class:`AlexNetClassifier` that also classifies boxes of a whole image from one
+    shared conv trunk (:class:`object_boost.shared_trunk.SharedTrunk`); ``predict`` on crops
+    stays exact."""
+
+    def __init__(self, model, categories: CategoryList, batch_size: int, recipe: str,
+                 sides: Sequence[int] = DEFAULT_SIDES):
+        super().__init__(model, categories, batch_size, recipe)
+        from object_boost.shared_trunk import SharedTrunk
+        self.trunk = SharedTrunk(model, recipe, sides, batch_size=max(batch_size, 1))
+
+    def predict_boxes(self, image: np.ndarray, boxes: np.ndarray,
+                      context: float = 0.0) -> np.ndarray:
+        """(N, classes) probabilities of ``boxes`` (N, 4) [px] of an RGB uint8 image, each
+        widened by ``context`` of its size per side (as the detector crops)."""
+        return self.trunk.predict_boxes(image, boxes, context)
+
+    def describe(self) -> str:
+        return (f'{self.model.describe()}; shared trunk at long sides '
+                f'{", ".join(map(str, self.trunk.sides))} px, recipe window {self.recipe}')
 
 
 def _mean(spec: ClassifierSpec, fmt: str):
@@ -273,4 +327,12 @@ def _build_alexnet(spec: ClassifierSpec, fmt: str, categories: CategoryList
             f'{spec.weights}: the network has {model.num_classes} outputs; the object priors '
             f'need the {len(categories)} ImageNet classes of {categories.source} (Places '
             'weights given instead of ImageNet ones?)')
-    return AlexNetClassifier(model, categories, spec.batch_size)
+    recipe = REFERENCE_RECIPES[fmt] if spec.preprocessing == 'auto' else spec.preprocessing
+    if spec.inference == 'shared_trunk':
+        from object_boost.shared_trunk import TrunkError
+        try:
+            return SharedTrunkClassifier(model, categories, spec.batch_size, recipe,
+                                         spec.trunk_sides)
+        except TrunkError as exc:
+            raise ClassifierError(f'{spec.weights}: {exc}') from exc
+    return AlexNetClassifier(model, categories, spec.batch_size, recipe)

@@ -21,7 +21,9 @@ from object_boost.build import BuildInputs, build_prior_table
 from object_boost.classifier import (
     DEVICES,
     FORMATS,
+    INFERENCE_MODES,
     PRECISIONS,
+    PREPROCESSING_MODES,
     ClassifierError,
     ClassifierSpec,
     ClassifierUnavailable,
@@ -100,8 +102,13 @@ def _add_classifier(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--device', choices=DEVICES, help='cpu or cuda')
     group.add_argument('--batch-size', type=int, help='crops per forward pass')
     group.add_argument('--precision', choices=PRECISIONS,
-                       help='auto (default: bfloat16 where the CPU computes it natively), '
-                       'float32 (exact) or bfloat16')
+                       help='float32 (exact, the default), bfloat16, or auto (bfloat16 where '
+                       'the CPU computes it natively)')
+    group.add_argument('--inference', choices=INFERENCE_MODES,
+                       help='exact (default: every box crop through the whole network) or '
+                       'shared_trunk (conv trunk once per image; faster, approximate)')
+    group.add_argument('--preprocessing', choices=PREPROCESSING_MODES,
+                       help="per-crop recipe (default auto: the weights' reference recipe)")
 
 
 def _classifier_spec(args: argparse.Namespace, base: ClassifierSpec) -> ClassifierSpec:
@@ -115,7 +122,10 @@ def _classifier_spec(args: argparse.Namespace, base: ClassifierSpec) -> Classifi
         mean=args.mean if args.mean is not None else base.mean,
         device=args.device or base.device,
         batch_size=args.batch_size or base.batch_size,
-        precision=args.precision or base.precision)
+        precision=args.precision or base.precision,
+        inference=getattr(args, 'inference', None) or base.inference,
+        preprocessing=getattr(args, 'preprocessing', None) or base.preprocessing,
+        trunk_sides=base.trunk_sides)
 
 
 def _name(index: int) -> str:

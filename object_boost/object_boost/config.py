@@ -16,7 +16,9 @@ from object_boost.classifier import (
     DEVICES,
     FORMATS,
     IMAGENET_CLASSES,
+    INFERENCE_MODES,
     PRECISIONS,
+    PREPROCESSING_MODES,
     ClassifierSpec,
 )
 from object_boost.priors import MODES, PlaceSceneMap
@@ -50,6 +52,10 @@ class DetectionSettings:
     context: float = 0.1
     """Margin added around each box before cropping, as a fraction of its width/height on
     each side (R-CNN's 16 px at a 227 px warp is about 0.07)."""
+    dedup_iou: float = 0.9
+    """Boxes are classified once per object: a box whose IoU with a better-scored one (an
+    earlier one for boxes given without scores) exceeds this is merged into it (dropped; the
+    better box stands for both). 1 = no merging."""
 
 
 @dataclass(frozen=True)
@@ -127,7 +133,9 @@ def _classifier(node: ConfigNode | None, base: Path) -> ClassifierSpec:
     if node is None:
         return ClassifierSpec()
     node.reject_unknown(('weights', 'format', 'prototxt', 'categories', 'mean', 'device',
-                         'batch_size', 'precision'))
+                         'batch_size', 'precision', 'inference', 'preprocessing',
+                         'trunk_sides'))
+    d = ClassifierSpec()
     mean = node.get_str('mean', '')
     if mean.endswith('.binaryproto'):
         mean_path = Path(os.path.expanduser(mean))
@@ -140,8 +148,13 @@ def _classifier(node: ConfigNode | None, base: Path) -> ClassifierSpec:
             categories=_path(node, 'categories', base),
             mean=mean,
             device=node.get_str('device', 'cpu', choices=DEVICES),
-            batch_size=node.get_int('batch_size', 50, min=1, max=4096),
-            precision=node.get_str('precision', 'auto', choices=PRECISIONS))
+            batch_size=node.get_int('batch_size', d.batch_size, min=1, max=4096),
+            precision=node.get_str('precision', d.precision, choices=PRECISIONS),
+            inference=node.get_str('inference', d.inference, choices=INFERENCE_MODES),
+            preprocessing=node.get_str('preprocessing', d.preprocessing,
+                                       choices=PREPROCESSING_MODES),
+            trunk_sides=tuple(int(v) for v in node.get_float_list(
+                'trunk_sides', list(d.trunk_sides), min=32, max=4096)))
     except ValueError as exc:
         raise node.error(str(exc)) from None
 
@@ -183,10 +196,12 @@ def parse_object_boost_config(root: ConfigNode) -> ObjectBoostConfig:
     det = root.mapping('detections', required=False)
     detections = DetectionSettings()
     if det is not None:
-        det.reject_unknown(('top_k', 'context'))
+        det.reject_unknown(('top_k', 'context', 'dedup_iou'))
         detections = DetectionSettings(
             top_k=det.get_int('top_k', detections.top_k, min=1, max=IMAGENET_CLASSES),
-            context=det.get_float('context', detections.context, min=0.0, max=1.0))
+            context=det.get_float('context', detections.context, min=0.0, max=1.0),
+            dedup_iou=det.get_float('dedup_iou', detections.dedup_iou, min=0.0, max=1.0,
+                                    min_inclusive=False))
     return ObjectBoostConfig(
         priors=priors,
         places=_places(root.mapping('places')),

@@ -18,11 +18,18 @@ from object_boost.classifier import (
     ClassifierError,
     ObjectClassifier,
     check_categories,
+    check_probabilities,
     classify_crops,
 )
 from object_boost.config import DetectionSettings
 from object_boost.priors import MODES, PlacePriors
-from object_boost.proposals import ProposalError, ProposalSettings, as_rgb, propose
+from object_boost.proposals import (
+    ProposalError,
+    ProposalSettings,
+    as_rgb,
+    non_max_suppression,
+    propose,
+)
 from semantic_perception.categories import CategoryList
 from semantic_perception.common.posterior import PlacePosterior
 
@@ -49,6 +56,8 @@ class Detections:
         categories: the C classes (ImageNet wnids and descriptions).
         place: the place the prior came from (``kitchen``; ``soft:kitchen`` for the
             marginalised prior, named after its MAP place), None when not boosted.
+        discarded: boxes not classified: given boxes with no area inside the image, boxes
+            merged into a near-identical better one, boxes beyond the cap.
     """
 
     boxes: np.ndarray
@@ -57,6 +66,7 @@ class Detections:
     after: np.ndarray
     categories: CategoryList
     place: str | None = None
+    discarded: int = 0
 
     def __len__(self) -> int:
         return int(self.boxes.shape[0])
@@ -79,24 +89,39 @@ class Detections:
 
 
 def check_boxes(boxes: np.ndarray | Sequence[Sequence[float]], width: int,
-                height: int) -> np.ndarray:
-    """Boxes from outside: (N, 4) finite ``x0, y0, x1, y1``, clipped to the image; a box with
-    no area inside the image is an error naming it."""
+                height: int) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes from outside: (N, 4) finite ``x0, y0, x1, y1`` [px], clipped to the image.
+
+    Returns ``(clipped boxes (M, 4), indices (M,) of the given boxes kept)``: a box with less
+    than 1 px of width or height inside the image (zero area, inverted, wholly outside)
+    holds nothing to classify and is left out. Malformed arrays (wrong shape, NaN or inf)
+    are a ProposalError.
+    """
     b = np.asarray(boxes, dtype=np.float64)
     if b.size == 0:
-        return np.zeros((0, 4))
+        return np.zeros((0, 4)), np.zeros(0, np.int64)
     if b.ndim != 2 or b.shape[1] != 4:
         raise ProposalError(f'boxes must have shape (N, 4) [x0, y0, x1, y1], got {b.shape}')
     if not np.all(np.isfinite(b)):
         raise ProposalError('boxes contain NaN or inf')
     clipped = np.clip(b, 0, [width, height, width, height])
-    empty = np.flatnonzero((clipped[:, 2] - clipped[:, 0] < 1) |
-                           (clipped[:, 3] - clipped[:, 1] < 1))
-    if empty.size:
-        i = int(empty[0])
-        raise ProposalError(f'box {i} {b[i].tolist()} has zero size inside the '
-                            f'{width}x{height} image')
-    return clipped
+    kept = np.flatnonzero((clipped[:, 2] - clipped[:, 0] >= 1) &
+                          (clipped[:, 3] - clipped[:, 1] >= 1))
+    return clipped[kept], kept
+
+
+def select_boxes(boxes: np.ndarray, scores: np.ndarray, dedup_iou: float,
+                 limit: int) -> np.ndarray:
+    """Indices of the boxes to classify, best first: near-identical boxes merged (a box with
+    IoU > ``dedup_iou`` with a better one is dropped) and at most ``limit`` kept. Better =
+    higher score; boxes without a score (NaN, from outside) rank after scored ones in their
+    given order. Cost O(limit x N), so 10,000 given boxes stay cheap."""
+    if not len(boxes):
+        return np.zeros(0, np.int64)
+    key = np.where(np.isnan(scores), -np.inf, scores)
+    if dedup_iou >= 1.0:
+        return np.argsort(-key, kind='stable')[:limit].astype(np.int64)
+    return non_max_suppression(boxes, key, dedup_iou, limit)
 
 
 def crop_boxes(image: np.ndarray, boxes: np.ndarray, context: float = 0.0
@@ -151,17 +176,37 @@ class ObjectBooster:
     def classify(self, image: np.ndarray, boxes: np.ndarray | None = None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(boxes (N, 4), proposal scores (N,), p(c | pi) (N, C)) for an RGB uint8 image;
-        proposals are generated unless ``boxes`` are given."""
+        proposals are generated unless ``boxes`` are given. See :meth:`classify_counted`."""
+        return self.classify_counted(image, boxes)[:3]
+
+    def classify_counted(self, image: np.ndarray, boxes: np.ndarray | None = None
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """As :meth:`classify`, plus the number of boxes not classified (degenerate,
+        merged as duplicates, beyond ``proposals.max_boxes``: :func:`select_boxes`)."""
         rgb = as_rgb(image)
         height, width = rgb.shape[:2]
         if boxes is None:
             found = propose(rgb, self.proposals)
             boxes, scores = found.boxes, found.scores
+            given = len(boxes)
         else:
-            boxes = check_boxes(boxes, width, height)
+            checked, _ = check_boxes(boxes, width, height)
+            given = int(np.shape(boxes)[0]) if np.size(boxes) else 0
+            boxes = checked
             scores = np.full(len(boxes), np.nan)
-        crops = crop_boxes(rgb, boxes, self.detections.context)
-        return boxes, scores, classify_crops(self.classifier, crops, self.batch_size)
+        keep = select_boxes(boxes, scores, self.detections.dedup_iou, self.proposals.max_boxes)
+        boxes, scores = boxes[keep], scores[keep]
+        columns = len(self.categories)
+        if not len(boxes):
+            probs = np.zeros((0, columns))
+        elif hasattr(self.classifier, 'predict_boxes'):      # shared trunk: whole image once
+            probs = check_probabilities(
+                self.classifier.predict_boxes(rgb, boxes, self.detections.context),
+                len(boxes), columns)
+        else:
+            crops = crop_boxes(rgb, boxes, self.detections.context)
+            probs = classify_crops(self.classifier, crops, self.batch_size)
+        return boxes, scores, probs, given - len(boxes)
 
     def prior_for(self, place: str | None = None, posterior: PlacePosterior | None = None,
                   mode: str | None = None) -> tuple[np.ndarray, str] | None:
@@ -184,8 +229,8 @@ class ObjectBooster:
         Without either, the result is unboosted (``after`` equals ``before``).
         """
         prior = self.prior_for(place, posterior, mode)
-        found, scores, before = self.classify(image, boxes)
+        found, scores, before, discarded = self.classify_counted(image, boxes)
         if prior is None:
-            return Detections(found, scores, before, before, self.categories, None)
+            return Detections(found, scores, before, before, self.categories, None, discarded)
         after = boost(before, prior[0]) if len(before) else before
-        return Detections(found, scores, before, after, self.categories, prior[1])
+        return Detections(found, scores, before, after, self.categories, prior[1], discarded)

@@ -30,7 +30,9 @@ from object_boost.classifier import (
     DEVICES,
     FORMATS,
     IMAGENET_CLASSES,
+    INFERENCE_MODES,
     PRECISIONS,
+    PREPROCESSING_MODES,
     ClassifierError,
     ClassifierSpec,
     ClassifierUnavailable,
@@ -115,9 +117,14 @@ def _config_params(config) -> list[Param]:
         Param('device', spec.device, 'cpu or cuda', choices=DEVICES, read_only=True),
         Param('batch_size', spec.batch_size, 'crops per forward pass', min=1, max=4096,
               read_only=True),
-        Param('precision', spec.precision, 'auto (bfloat16 where the CPU computes it '
-              'natively, else float32), float32 (exact) or bfloat16', choices=PRECISIONS,
+        Param('precision', spec.precision, 'float32 (exact), bfloat16, or auto (bfloat16 '
+              'where the CPU computes it natively, else float32)', choices=PRECISIONS,
               read_only=True),
+        Param('inference', spec.inference, 'exact: every box crop through the whole '
+              'network; shared_trunk: conv trunk once per image (faster, approximate)',
+              choices=INFERENCE_MODES, read_only=True),
+        Param('preprocessing', spec.preprocessing, "per-crop recipe; auto = the weights' "
+              'reference recipe', choices=PREPROCESSING_MODES, read_only=True),
         Param('max_boxes', config.proposals.max_boxes, 'proposals classified per image',
               min=1, max=10000, read_only=True),
         Param('top_k', config.detections.top_k, 'classes published per box, before '
@@ -152,7 +159,9 @@ class ObjectBoosterNode(Node):
                 weights=_path(values['weights']), format=values['format'],
                 prototxt=_path(values['prototxt']), categories=_path(values['categories']),
                 mean=values['mean'], device=values['device'],
-                batch_size=values['batch_size'], precision=values['precision']))
+                batch_size=values['batch_size'], precision=values['precision'],
+                inference=values['inference'], preprocessing=values['preprocessing'],
+                trunk_sides=config.classifier.trunk_sides))  # config file only
         max_boxes = values['max_boxes']
         proposals = config.proposals.with_max_boxes(max_boxes)
         self._booster = ObjectBooster(classifier, priors, proposals, config.detections,
@@ -233,6 +242,8 @@ class ObjectBoosterNode(Node):
         if not result.boosted:
             self.health.ok('unboosted_images')
         self.health.ok('boxes', len(result))
+        if result.discarded:
+            self.health.ok('discarded_boxes', result.discarded)
         self.get_logger().debug(f'{len(result)} boxes in {time.perf_counter() - start:.3f} s')
 
 
