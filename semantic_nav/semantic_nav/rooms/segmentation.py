@@ -1,0 +1,424 @@
+"""Room segmentation of an occupancy map: free space split into rooms at doors.
+
+Method (docs/rooms.md, "Segmentation"): the distance transform ``D`` of the free space (the
+distance of each free cell to the nearest non-free one) is thresholded at every level
+``t = T, T-1, ..., 0`` cells, ``T`` being half of ``RoomConfig.max_door_width``. The connected
+components of ``D > t`` form a merge tree from the top level down: where two parts of free
+space first join at level ``t``, the passage between them is about ``2 t`` wide. Each part is
+kept as a room of its own when it is wider than the passage (its largest ``D`` at least
+``min_width_ratio`` times ``t``) and still large at that erosion (``min_core_area``); parts
+that fail the test (alcoves, furniture gaps, laser noise) merge into their neighbour. Parts
+joined by passages wider than ``max_door_width`` are never separated, so a corridor stays one
+room unless a door-like narrowing crosses it. The kept parts are the seeds of a watershed on
+``-D`` over all free cells: each cell goes to the seed it reaches along the widest path, so
+borders fall on the narrowest cells between two seeds, the door lines. This is the
+distance-transform family of Bormann et al. (ICRA 2016) with the per-map single threshold
+replaced by a per-junction decision (a persistence test on the merge tree of ``D``).
+
+Everything is local: a change in one part of the map changes the seeds and borders there only,
+and :func:`segment_rooms` keeps the ids of rooms that persist (``previous``).
+
+Conventions: grids are (H, W) with row 0 at y = origin (semantic_nav's grid convention);
+cell coordinates are (row, col); areas in m², lengths in m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from scipy import ndimage as ndi
+
+from semantic_nav.rooms.seg_config import RoomConfig
+from semantic_nav.rooms.seg_flood import flood
+
+KINDS = ('room', 'corridor', 'hall')
+LEVELS_PER_CELL = 4
+DEFAULT_CONFIG = RoomConfig()
+
+
+@dataclass(frozen=True)
+class Door:
+    """A cut line between two rooms (the cells on both sides of the border)."""
+
+    id: int
+    rooms: tuple[int, int]
+    """The two room ids it joins, ascending."""
+    cells: np.ndarray
+    """(K, 2) int32 (row, col) cells along the cut, on both sides of the border."""
+    endpoints: np.ndarray
+    """(2, 2) float64 (row, col) ends of the cut line [cells]."""
+    width_m: float
+    """Length of the cut line [m]."""
+
+
+@dataclass(frozen=True)
+class Room:
+    id: int
+    """>= 1, stable as the map grows."""
+    area_m2: float
+    centroid: tuple[float, float]
+    """(row, col) mean cell coordinates (may lie outside the room for non-convex rooms)."""
+    kind: str
+    """'room' | 'corridor' | 'hall'."""
+
+
+@dataclass(frozen=True, eq=False)
+class RoomSegmentation:
+    labels: np.ndarray
+    """(H, W) int32: 0 = no room (occupied, unknown, too small), else the room id."""
+    rooms: tuple[Room, ...]
+    doors: tuple[Door, ...]
+    resolution: float
+    """[m/cell]."""
+    next_id: int = 1
+    """The id the next new room gets (ids are never reused within a sequence of calls)."""
+    origin_cell: tuple[int, int] = field(default=(0, 0))
+    """Reserved: (row, col) of this grid's cell (0, 0) in a common frame (see ``offset``)."""
+
+    def room(self, room_id: int) -> Room:
+        for r in self.rooms:
+            if r.id == room_id:
+                return r
+        raise KeyError(f'no room with id {room_id}')
+
+
+def empty_segmentation(shape: tuple[int, int], resolution: float,
+                       next_id: int = 1) -> RoomSegmentation:
+    """No rooms on a grid of ``shape`` (all labels 0)."""
+    return RoomSegmentation(np.zeros(shape, np.int32), (), (), float(resolution), next_id)
+
+
+def segment_rooms(free: np.ndarray, resolution: float, config: RoomConfig = DEFAULT_CONFIG,
+                  previous: RoomSegmentation | None = None,
+                  offset: tuple[int, int] = (0, 0)) -> RoomSegmentation:
+    """Split the free cells of a map into rooms and find the doors between them.
+
+    Args:
+        free: (H, W) bool, known-free cells (row 0 at y = origin).
+        resolution: cell edge [m/cell].
+        config: segmentation parameters.
+        previous: the last result on this map; ids of rooms that persist are kept.
+        offset: (rows, cols) to add to a cell of ``previous`` to get the same cell in
+            ``free`` (a growing grid that gained rows/cols below/left of its origin).
+
+    Returns:
+        The segmentation. Documented results for degenerate input: no free cell (an empty or
+        all-unknown map), or no free area of at least ``min_room_area``: no rooms; free space
+        without any door (an open hall, outdoors): one room per connected free area.
+
+    Raises:
+        ValueError: ``free`` is not 2-D, ``resolution`` is not a finite positive number, or the
+            grid has more than ``config.max_cells`` cells.
+    """
+    free = np.asarray(free)
+    if free.ndim != 2:
+        raise ValueError(f'free must be a 2-D (H, W) array, got shape {free.shape}')
+    if not (isinstance(resolution, (int, float, np.floating)) and math.isfinite(resolution)
+            and resolution > 0):
+        raise ValueError(f'resolution must be a finite number > 0 m/cell, got {resolution!r}')
+    if free.size > config.max_cells:
+        raise ValueError(f'map of {free.shape[0]}x{free.shape[1]} = {free.size} cells exceeds '
+                         f'max_cells = {config.max_cells}')
+    resolution = float(resolution)
+    next_id = previous.next_id if previous is not None else 1
+    if free.size == 0 or not free.any():
+        return empty_segmentation(free.shape, resolution, next_id)
+    free = free.astype(bool, copy=False)
+
+    # small free-standing obstacles (furniture, chair legs, pillars, laser speckle) neither
+    # separate rooms nor narrow them: the seeds and the flood see through them
+    passable = free | clutter(free, resolution, config)
+    dist = _distance(passable)
+    seeds = _seeds(dist, resolution, config)
+    labels = _grow(passable, dist, seeds)
+    labels[~free] = 0
+    labels = _absorb_small(labels, free, resolution, config)
+    labels, next_id = _assign_ids(labels, previous, offset, config, next_id)
+    rooms = _describe_rooms(labels, dist, resolution, config)
+    doors = find_doors(labels, resolution)
+    return RoomSegmentation(labels, rooms, doors, resolution, next_id)
+
+
+# -- distance transform and seeds -----------------------------------------------------------
+def _distance(free: np.ndarray) -> np.ndarray:
+    """(H, W) float32 Euclidean distance [cells] of each free cell to the nearest non-free
+    cell or the grid's edge (beyond the grid is unknown, so it counts as a wall)."""
+    padded = np.zeros((free.shape[0] + 2, free.shape[1] + 2), np.uint8)
+    padded[1:-1, 1:-1] = free
+    return cv2.distanceTransform(padded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+
+
+def clutter(free: np.ndarray, resolution: float, config: RoomConfig) -> np.ndarray:
+    """(H, W) bool: cells of free-standing obstacles (8-connected non-free areas that do not
+    touch the grid's edge) of at most ``max_clutter_area`` [m²] that are short (longest side
+    <= ``clutter_max_length``) or thick (``clutter_min_thickness``); long thin ones are walls
+    (a partition with a door at each end stands free too)."""
+    obstacle = (~free).view(np.uint8)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(obstacle, connectivity=8,
+                                                        ltype=cv2.CV_32S)
+    if n <= 1:
+        return np.zeros(free.shape, bool)
+    h, w = free.shape
+    x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    bw, bh = stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]
+    inside = (x > 0) & (y > 0) & (x + bw < w) & (y + bh < h)
+    small = inside & (stats[:, cv2.CC_STAT_AREA] <= config.max_clutter_area / resolution ** 2)
+    small[0] = False
+    short = np.maximum(bw, bh) * resolution <= config.clutter_max_length
+    candidates = np.flatnonzero(small & ~short)
+    thick = np.zeros(n, bool)
+    if len(candidates):
+        inner = _distance(obstacle.astype(bool))
+        half = ndi.maximum(inner, lab, candidates)
+        thick[candidates] = 2.0 * np.asarray(half) * resolution >= config.clutter_min_thickness
+    keep = small & (short | thick)
+    return keep[lab] & ~free
+
+
+def _components(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """8-connected components: (count incl. background, (H, W) int32 labels, areas)."""
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8,
+                                                        ltype=cv2.CV_32S)
+    return n, lab, stats[:, cv2.CC_STAT_AREA].astype(np.int64)
+
+
+def _seeds(dist: np.ndarray, resolution: float, config: RoomConfig) -> np.ndarray:
+    """(H, W) int32 seed markers (0 = none, k = seed k) from the merge tree of ``D > t``."""
+    top = max(1, int(math.ceil(config.max_door_width / 2.0 / resolution)))
+    core_px = config.min_core_area / resolution ** 2
+    large_px = config.large_core_area / resolution ** 2
+    markers = np.zeros(dist.shape, np.int32)
+    n_seeds = 0
+    # state of the components of the level above: peak D [cells], has-seed flag
+    prev_lab = None
+    prev_peak = prev_seeded = prev_area = None
+    for t in range(top, -1, -1):
+        n, lab, area = _components(dist > t)
+        peak = np.full(n, t + 1.0)
+        seeded = np.zeros(n, bool)
+        if prev_lab is None:
+            # top level: parts already joined through passages wider than any door
+            peak = ndi.maximum(dist, lab, np.arange(n)).astype(np.float64)
+        else:
+            sel = prev_lab > 0
+            child_of = np.zeros(len(prev_peak), np.int64)
+            child_of[prev_lab[sel]] = lab[sel]
+            children = np.arange(1, len(prev_peak))
+            parents = child_of[children]
+            np.maximum.at(peak, parents, prev_peak[children])
+            # children that count as rooms at this junction
+            ratio = prev_peak[children] / (t + 1.0)
+            core = prev_area[children]
+            significant = prev_seeded[children] | (
+                (ratio >= config.min_width_ratio) & (core >= core_px)) | (
+                (ratio >= config.large_width_ratio) & (core >= large_px))
+            sig_count = np.bincount(parents[significant], minlength=n)
+            new_seed = significant & (sig_count[parents] >= 2) & ~prev_seeded[children]
+            for c in children[new_seed]:
+                n_seeds += 1
+                markers[(prev_lab == c) & (markers == 0)] = n_seeds
+            seeded_children = significant & (sig_count[parents] >= 1)
+            seeded[parents[seeded_children & (prev_seeded[children] | new_seed)]] = True
+        seeded[0] = False
+        prev_lab, prev_peak, prev_seeded, prev_area = lab, peak, seeded, area
+    # free areas that never met another room: one seed each, if the area is large enough
+    room_px = config.min_room_area / resolution ** 2
+    for c in np.flatnonzero(~prev_seeded):
+        if c == 0 or prev_area[c] < max(room_px, 1):
+            continue
+        n_seeds += 1
+        markers[prev_lab == c] = n_seeds
+    return markers
+
+
+def _grow(free: np.ndarray, dist: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """Watershed of the seeds over the free cells on ``-D``: (H, W) int32 labels."""
+    if not seeds.any():
+        return np.zeros(free.shape, np.int32)
+    # quarter-cell levels: fine enough to put borders on the narrowest cells
+    level = np.round(dist * LEVELS_PER_CELL).astype(np.int32)
+    level[~free] = -1
+    return flood(level, seeds)
+
+
+# -- clean-up --------------------------------------------------------------------------------
+def _absorb_small(labels: np.ndarray, free: np.ndarray, resolution: float,
+                  config: RoomConfig) -> np.ndarray:
+    """Merge segments below ``min_room_area`` into their longest-border neighbour; attach
+    unlabelled free specks to the nearest room within ``attach_distance``."""
+    room_px = config.min_room_area / resolution ** 2
+    for _ in range(8):  # merges can cascade (a small segment next to another small one)
+        areas = np.bincount(labels.ravel())
+        small = np.flatnonzero((areas > 0) & (areas < room_px))
+        small = small[small > 0]
+        if len(small) == 0:
+            break
+        pairs = _border_pairs(labels)
+        changed = False
+        mapping = np.arange(len(areas))
+        for s in small:
+            touching = pairs[(pairs[:, 0] == s) | (pairs[:, 1] == s)]
+            if len(touching) == 0:
+                continue
+            other = np.where(touching[:, 0] == s, touching[:, 1], touching[:, 0])
+            counts = np.bincount(other, minlength=len(areas))
+            large = counts.copy()
+            large[small] = 0   # prefer a neighbour that stays
+            target = int(np.argmax(large if large.any() else counts))
+            if target != s and counts[target] > 0 and mapping[target] == target:
+                mapping[s] = target
+                changed = True
+        labels = mapping[labels].astype(np.int32)
+        if not changed:
+            break
+    # isolated specks: nearest labelled cell
+    loose = free & (labels == 0)
+    if loose.any() and labels.any() and config.attach_distance > 0:
+        d, (ri, ci) = ndi.distance_transform_edt(labels == 0, return_indices=True)
+        near = loose & (d * resolution <= config.attach_distance)
+        labels[near] = labels[ri[near], ci[near]]
+    return labels
+
+
+def _border_pairs(labels: np.ndarray) -> np.ndarray:
+    """(P, 2) label pairs (a, b), a != b, both > 0, of 4-adjacent cells (with repeats)."""
+    out = []
+    for a, b in ((labels[:, :-1], labels[:, 1:]), (labels[:-1, :], labels[1:, :])):
+        m = (a != b) & (a > 0) & (b > 0)
+        out.append(np.stack([a[m], b[m]], axis=1))
+    return np.concatenate(out).astype(np.int64)
+
+
+# -- ids ------------------------------------------------------------------------------------
+def _assign_ids(labels: np.ndarray, previous: RoomSegmentation | None,
+                offset: tuple[int, int], config: RoomConfig,
+                next_id: int) -> tuple[np.ndarray, int]:
+    """Renumber the segments: ids of ``previous`` where a segment overlaps one of its rooms
+    enough (greedy, largest overlap first, one to one), fresh ids from ``next_id`` else
+    (in raster order of the segments' first cells, so a fresh map is numbered 1, 2, ...)."""
+    flat = labels.ravel()
+    present, first = np.unique(flat, return_index=True)
+    keep = present > 0
+    present, first = present[keep], first[keep]
+    order = present[np.argsort(first)]
+    new_id = np.zeros(int(flat.max()) + 1, np.int64)
+    taken: set[int] = set()
+    if previous is not None and previous.labels.size:
+        ov = _overlaps(labels, previous.labels, offset)
+        if ov:
+            area_new = np.bincount(flat)
+            area_old = np.bincount(previous.labels.ravel())
+            for count, seg, old in sorted(((c, s, o) for (s, o), c in ov.items()),
+                                          reverse=True):
+                if new_id[seg] or old in taken:
+                    continue
+                if count >= config.min_id_overlap * min(area_new[seg], area_old[old]):
+                    new_id[seg] = old
+                    taken.add(old)
+        if taken:
+            next_id = max(next_id, max(taken) + 1)
+    for seg in order:
+        if not new_id[seg]:
+            new_id[seg] = next_id
+            next_id += 1
+    return new_id[labels].astype(np.int32), next_id
+
+
+def _overlaps(labels: np.ndarray, old: np.ndarray,
+              offset: tuple[int, int]) -> dict[tuple[int, int], int]:
+    """{(segment, previous id): shared cells} with ``old`` shifted by ``offset``."""
+    dr, dc = int(offset[0]), int(offset[1])
+    h, w = labels.shape
+    r0, c0 = max(0, dr), max(0, dc)
+    r1, c1 = min(h, old.shape[0] + dr), min(w, old.shape[1] + dc)
+    if r1 <= r0 or c1 <= c0:
+        return {}
+    a = labels[r0:r1, c0:c1].ravel().astype(np.int64)
+    b = old[r0 - dr:r1 - dr, c0 - dc:c1 - dc].ravel().astype(np.int64)
+    m = (a > 0) & (b > 0)
+    if not m.any():
+        return {}
+    key = a[m] * (int(b.max()) + 1) + b[m]
+    keys, counts = np.unique(key, return_counts=True)
+    base = int(b.max()) + 1
+    return {(int(k // base), int(k % base)): int(c) for k, c in zip(keys, counts)}
+
+
+# -- description ----------------------------------------------------------------------------
+def _describe_rooms(labels: np.ndarray, dist: np.ndarray, resolution: float,
+                    config: RoomConfig) -> tuple[Room, ...]:
+    ids = np.unique(labels)
+    ids = ids[ids > 0]
+    if len(ids) == 0:
+        return ()
+    rows, cols = np.indices(labels.shape)
+    area = ndi.sum_labels(np.ones_like(labels), labels, ids)
+    cr = ndi.mean(rows, labels, ids)
+    cc = ndi.mean(cols, labels, ids)
+    peak = ndi.maximum(dist, labels, ids)
+    rooms = []
+    for i, rid in enumerate(ids):
+        area_m2 = float(area[i]) * resolution ** 2
+        width_m = 2.0 * float(peak[i]) * resolution
+        elongation = area_m2 / max(width_m ** 2, 1e-9)
+        if elongation >= config.corridor_min_elongation and width_m <= config.corridor_max_width:
+            kind = 'corridor'
+        elif area_m2 >= config.hall_min_area:
+            kind = 'hall'
+        else:
+            kind = 'room'
+        rooms.append(Room(int(rid), area_m2, (float(cr[i]), float(cc[i])), kind))
+    return tuple(rooms)
+
+
+def find_doors(labels: np.ndarray, resolution: float) -> tuple[Door, ...]:
+    """The cut lines between 4-adjacent rooms of ``labels``: one door per connected stretch
+    of shared border (two rooms joined by two doorways have two doors), ids 1, 2, ... in
+    (rooms, first cell) order."""
+    cells: dict[tuple[int, int], list[np.ndarray]] = {}
+    for axis in (0, 1):
+        a = labels[:, :-1] if axis == 1 else labels[:-1, :]
+        b = labels[:, 1:] if axis == 1 else labels[1:, :]
+        r, c = np.nonzero((a != b) & (a > 0) & (b > 0))
+        if len(r) == 0:
+            continue
+        la, lb = a[r, c], b[r, c]
+        r2, c2 = (r, c + 1) if axis == 1 else (r + 1, c)
+        lo, hi = np.minimum(la, lb), np.maximum(la, lb)
+        for key in set(zip(lo.tolist(), hi.tolist())):
+            m = (lo == key[0]) & (hi == key[1])
+            cells.setdefault(key, []).append(
+                np.concatenate([np.stack([r[m], c[m]], 1), np.stack([r2[m], c2[m]], 1)]))
+    doors = []
+    for key in sorted(cells):
+        pts = np.unique(np.concatenate(cells[key]), axis=0).astype(np.int32)
+        for part in _stretches(pts):
+            doors.append(_door(len(doors) + 1, key, part, resolution))
+    return tuple(doors)
+
+
+def _stretches(pts: np.ndarray) -> list[np.ndarray]:
+    """Split (K, 2) cells into 8-connected groups (sorted by first cell)."""
+    lo = pts.min(axis=0)
+    img = np.zeros(tuple(pts.max(axis=0) - lo + 1), np.uint8)
+    img[pts[:, 0] - lo[0], pts[:, 1] - lo[1]] = 1
+    n, lab = cv2.connectedComponents(img, connectivity=8)
+    which = lab[pts[:, 0] - lo[0], pts[:, 1] - lo[1]]
+    return [pts[which == k] for k in range(1, n)]
+
+
+def _door(door_id: int, rooms: tuple[int, int], pts: np.ndarray, resolution: float) -> Door:
+    p = pts.astype(np.float64)
+    centre = p.mean(axis=0)
+    if len(p) > 1:
+        _, _, vt = np.linalg.svd(p - centre, full_matrices=False)
+        axis = vt[0]
+    else:
+        axis = np.array([0.0, 1.0])
+    s = (p - centre) @ axis
+    ends = np.stack([p[np.argmin(s)], p[np.argmax(s)]])
+    width = (float(s.max() - s.min()) + 1.0) * resolution
+    return Door(door_id, (int(rooms[0]), int(rooms[1])), pts, ends, width)

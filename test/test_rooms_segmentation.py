@@ -1,0 +1,177 @@
+"""Room segmentation (semantic_nav.rooms): quality on generated floors, doors, kinds, stable
+ids, degenerate input, configuration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semantic_nav.rooms import RoomConfig, load_room_config, segment_rooms
+from semantic_nav.rooms.floors import random_floor
+from semantic_nav.rooms.seg_flood import flood
+from semantic_perception.common.config import ConfigError
+
+RES = 0.05
+
+
+def recall_precision(gt: np.ndarray, seg: np.ndarray) -> tuple[float, float]:
+    """Mean per-room recall and per-segment precision (Bormann et al.'s metric), in [0, 1]."""
+    n_gt, n_seg = int(gt.max()) + 1, int(seg.max()) + 1
+    joint = np.bincount(gt.ravel().astype(np.int64) * n_seg + seg.ravel(),
+                        minlength=n_gt * n_seg).reshape(n_gt, n_seg)
+    inter = joint[1:, 1:]
+    g, s = joint[1:, :].sum(1), joint[:, 1:].sum(0)
+    return (float((inter.max(1)[g > 0] / g[g > 0]).mean()),
+            float((inter.max(0)[s > 0] / s[s > 0]).mean()))
+
+
+def two_rooms(door_width: float = 0.9, gap: float = 0.15) -> np.ndarray:
+    """Two 4 m x 4 m rooms side by side, a wall between them with one door."""
+    free = np.zeros((90, 180), bool)
+    free[5:85, 5:85] = True
+    free[5:85, 85 + int(gap / RES):175] = True
+    d0 = 45 - int(door_width / RES) // 2
+    free[d0:d0 + int(door_width / RES), 85:85 + int(gap / RES)] = True
+    return free
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_generated_floors_match_ground_truth(seed):
+    floor = random_floor(seed)
+    seg = segment_rooms(floor.free, floor.resolution)
+    recall, precision = recall_precision(floor.rooms, seg.labels)
+    assert recall >= 0.96 and precision >= 0.95, (recall, precision)
+    assert len(seg.rooms) == len(floor.kinds)
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_furnished_floors_stay_close(seed):
+    floor = random_floor(seed, furniture=True)
+    seg = segment_rooms(floor.free, floor.resolution)
+    recall, precision = recall_precision(floor.rooms, seg.labels)
+    assert recall >= 0.9 and precision >= 0.9, (recall, precision)
+
+
+def test_two_rooms_are_split_at_the_door():
+    seg = segment_rooms(two_rooms(), RES)
+    assert [r.id for r in seg.rooms] == [1, 2]
+    assert all(r.kind == 'room' for r in seg.rooms)
+    assert seg.rooms[0].area_m2 == pytest.approx(16.0, rel=0.08)
+    assert len(seg.doors) == 1
+    door = seg.doors[0]
+    assert door.rooms == (1, 2)
+    assert door.width_m == pytest.approx(0.9, abs=0.15)
+    # the cut lies in the doorway (columns 85..87), across it (rows 36..53)
+    assert np.all((door.cells[:, 1] >= 83) & (door.cells[:, 1] <= 89))
+    assert np.all((door.cells[:, 0] >= 35) & (door.cells[:, 0] <= 55))
+    assert labels_touching(seg.labels, door) == {1, 2}
+    assert door.endpoints.shape == (2, 2) and door.cells.dtype == np.int32
+
+
+def labels_touching(labels, door):
+    return set(np.unique(labels[door.cells[:, 0], door.cells[:, 1]]).tolist())
+
+
+def test_a_wide_opening_is_not_a_door():
+    seg = segment_rooms(two_rooms(door_width=2.5), RES)
+    assert len(seg.rooms) == 1 and seg.doors == ()
+
+
+def test_corridor_is_kept_whole_and_called_a_corridor():
+    floor = random_floor(1)
+    seg = segment_rooms(floor.free, floor.resolution)
+    corridor_id = next(k for k, v in floor.kinds.items() if v == 'corridor')
+    cells = floor.rooms == corridor_id
+    ids, counts = np.unique(seg.labels[cells], return_counts=True)
+    main = ids[np.argmax(counts)]
+    assert counts.max() / cells.sum() >= 0.97      # one segment holds the corridor
+    assert seg.room(int(main)).kind == 'corridor'
+
+
+def test_hall_kind():
+    free = np.zeros((260, 260), bool)
+    free[5:255, 5:255] = True                    # 12.5 m x 12.5 m, no door: one hall
+    seg = segment_rooms(free, RES)
+    assert len(seg.rooms) == 1 and seg.rooms[0].kind == 'hall'
+
+
+def test_ids_persist_when_a_far_part_of_the_map_changes():
+    floor = random_floor(2)
+    first = segment_rooms(floor.free, floor.resolution)
+    changed = floor.free.copy()
+    w = changed.shape[1]
+    # the east end changes: a room there gets furniture and its door is walled up
+    east = floor.rooms[:, int(w * 0.85):]
+    far_room = np.bincount(east[east > 0]).argmax()
+    rows, cols = np.nonzero(floor.rooms == far_room)
+    changed[rows.min() + 10:rows.min() + 30, cols.min() + 10:cols.max() - 10] = False
+    second = segment_rooms(changed, floor.resolution, previous=first)
+    west = np.zeros(changed.shape, bool)
+    west[:, :int(w * 0.5)] = True
+    west &= first.labels > 0
+    assert np.array_equal(first.labels[west], second.labels[west])
+    assert second.next_id >= first.next_id
+
+
+def test_ids_persist_when_the_grid_grows():
+    floor = random_floor(3)
+    first = segment_rooms(floor.free, floor.resolution)
+    grown = np.pad(floor.free, ((7, 3), (11, 40)))
+    second = segment_rooms(grown, floor.resolution, previous=first, offset=(7, 11))
+    assert np.array_equal(second.labels[7:-3, 11:-40], first.labels)
+
+
+def test_a_new_room_gets_a_fresh_id():
+    first = segment_rooms(two_rooms(), RES)
+    free = two_rooms()
+    free[40:50, 175:180] = True                # a door at the east wall into a new room
+    free = np.pad(free, ((0, 0), (0, 90)))
+    free[5:85, 180:265] = True
+    second = segment_rooms(free, RES, previous=first)
+    assert sorted(r.id for r in second.rooms) == [1, 2, 3]
+    assert np.array_equal(second.labels[:, :170][first.labels[:, :170] > 0],
+                          first.labels[:, :170][first.labels[:, :170] > 0])
+
+
+@pytest.mark.parametrize('free, n_rooms', [
+    (np.zeros((0, 0), bool), 0),                # empty grid
+    (np.ones((1, 1), bool), 0),                 # one cell: smaller than a room
+    (np.zeros((300, 400), bool), 0),            # all unknown
+    (np.ones((400, 400), bool), 1),             # open hall / outdoors: one room
+])
+def test_degenerate_maps(free, n_rooms):
+    seg = segment_rooms(free, RES)
+    assert len(seg.rooms) == n_rooms
+    assert seg.labels.shape == free.shape
+    assert (seg.labels > 0).sum() == (free.sum() if n_rooms else 0)
+
+
+def test_refuses_bad_input():
+    with pytest.raises(ValueError, match='max_cells'):
+        segment_rooms(np.zeros((100, 101), bool), RES, RoomConfig(max_cells=10_000))
+    with pytest.raises(ValueError, match='2-D'):
+        segment_rooms(np.zeros(10, bool), RES)
+    for bad in (0.0, -1.0, float('nan'), float('inf')):
+        with pytest.raises(ValueError, match='resolution'):
+            segment_rooms(np.ones((5, 5), bool), bad)
+
+
+def test_flood_takes_the_widest_path():
+    # one row of cells: the border falls on the lowest cell, which goes to the seed that
+    # reached its neighbour first (the right one, at level 5, before the left at level 2)
+    level = np.array([[9, 8, 7, 2, 1, 5, 6]], np.int32)
+    seeds = np.array([[1, 0, 0, 0, 0, 0, 2]], np.int32)
+    assert flood(level, seeds).tolist() == [[1, 1, 1, 1, 2, 2, 2]]
+    walls = np.array([[3, -1, 3]], np.int32)
+    assert flood(walls, np.array([[1, 0, 0]], np.int32)).tolist() == [[1, 0, 0]]
+
+
+def test_shipped_config_and_errors(tmp_path):
+    assert load_room_config() == RoomConfig()
+    bad = tmp_path / 'rooms.yaml'
+    bad.write_text('version: 1\nsegmentation:\n  max_door_width: -1\n')
+    with pytest.raises(ConfigError, match='segmentation.max_door_width'):
+        load_room_config(bad)
+    bad.write_text('version: 1\nsegmentation:\n  max_door_widht: 1.0\n')
+    with pytest.raises(ConfigError, match='max_door_widht'):
+        load_room_config(bad)
