@@ -67,6 +67,10 @@ RECORDED = {
         'RIHS01_b82027ea39f706e8a5aeac6ccfada10f11845f489f9008f68405864aa821684d',
     'semantic_nav_msgs/msg/PlacePosterior':
         'RIHS01_caa0548a54a59f7f7b8a540dd54c1816fb71090b7097adfa453591e7b2397d0e',
+    'semantic_nav_msgs/msg/Room':
+        'RIHS01_39ff2c33e3c7139fa33d91f84fc44b17dae63d0ef2a7086c0b5ab6366c9c5d6c',
+    'semantic_nav_msgs/msg/RoomArray':
+        'RIHS01_e724e5aed300b463b1ddd758f7d8a1052e96127205cf4fb15980f22474542324',
 }
 
 
@@ -105,7 +109,7 @@ def test_rosbags_computes_the_same_message_hashes():
     for name, _ in _msg_files():
         assert store.hash_rihs01(name) == installed_hashes(name)[name], name
         checked += 1
-    assert checked == 12
+    assert checked == 14
 
 
 def test_the_definitions_are_jazzys_field_lists():

@@ -3,7 +3,7 @@
 <package format="3">
   <name>semantic_nav_msgs</name>
   <version>0.2.0</version>
-  <description>Messages and actions of the semantic navigation stack: the stamped place posterior, the object booster's before/after detail and the go-to-a-place action.</description>
+  <description>Messages and actions of the semantic navigation stack: the stamped place posterior, the object booster's before/after detail, the room layer and the go-to-a-place action.</description>
   <maintainer email="semantic-nav@example.org">semantic navigation maintainers</maintainer>
   <license>Apache-2.0</license>
   <buildtool_depend>ament_cmake</buildtool_depend>
@@ -11,6 +11,7 @@
   <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
+  <depend>nav_msgs</depend>
   <depend>vision_msgs</depend>
   <depend>action_msgs</depend>
   <exec_depend>rosidl_default_runtime</exec_depend>
