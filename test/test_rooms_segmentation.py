@@ -8,7 +8,7 @@ import pytest
 
 from semantic_nav.rooms import RoomConfig, load_room_config, segment_rooms
 from semantic_nav.rooms.floors import random_floor
-from semantic_nav.rooms.seg_flood import flood
+from semantic_nav.rooms.seg_kernels import flood
 from semantic_perception.common.config import ConfigError
 
 RES = 0.05

@@ -32,7 +32,13 @@ import numpy as np
 from scipy import ndimage as ndi
 
 from semantic_nav.rooms.seg_config import RoomConfig
-from semantic_nav.rooms.seg_flood import flood
+from semantic_nav.rooms.seg_kernels import (
+    first_cells,
+    flood,
+    label_max,
+    label_moments,
+    parents,
+)
 
 KINDS = ('room', 'corridor', 'hall')
 LEVELS_PER_CELL = 4
@@ -128,6 +134,26 @@ def segment_rooms(free: np.ndarray, resolution: float, config: RoomConfig = DEFA
         return empty_segmentation(free.shape, resolution, next_id)
     free = free.astype(bool, copy=False)
 
+    # work on the bounding box of the free cells (plus a margin for the door lines); a big
+    # growing grid is mostly unknown
+    rows = np.flatnonzero(free.any(axis=1))
+    cols = np.flatnonzero(free.any(axis=0))
+    r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, free.shape[0])
+    c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, free.shape[1])
+    crop = np.ascontiguousarray(free[r0:r1, c0:c1])
+    labels, dist = _segment(crop, resolution, config)
+    labels, next_id = _assign_ids(labels, previous, (offset[0] - r0, offset[1] - c0), config,
+                                  next_id)
+    full = np.zeros(free.shape, np.int32)
+    full[r0:r1, c0:c1] = labels
+    rooms = _describe_rooms(labels, dist, resolution, config, (r0, c0))
+    doors = find_doors(labels, resolution, (r0, c0))
+    return RoomSegmentation(full, rooms, doors, resolution, next_id)
+
+
+def _segment(free: np.ndarray, resolution: float,
+             config: RoomConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(labels, D): (H, W) int32 segment labels (arbitrary ids) and float32 distance [cells]."""
     # small free-standing obstacles (furniture, chair legs, pillars, laser speckle) neither
     # separate rooms nor narrow them: the seeds and the flood see through them
     passable = free | clutter(free, resolution, config)
@@ -135,11 +161,7 @@ def segment_rooms(free: np.ndarray, resolution: float, config: RoomConfig = DEFA
     seeds = _seeds(dist, resolution, config)
     labels = _grow(passable, dist, seeds)
     labels[~free] = 0
-    labels = _absorb_small(labels, free, resolution, config)
-    labels, next_id = _assign_ids(labels, previous, offset, config, next_id)
-    rooms = _describe_rooms(labels, dist, resolution, config)
-    doors = find_doors(labels, resolution)
-    return RoomSegmentation(labels, rooms, doors, resolution, next_id)
+    return _absorb_small(labels, free, resolution, config), dist
 
 
 # -- distance transform and seeds -----------------------------------------------------------
@@ -171,9 +193,8 @@ def clutter(free: np.ndarray, resolution: float, config: RoomConfig) -> np.ndarr
     candidates = np.flatnonzero(small & ~short)
     thick = np.zeros(n, bool)
     if len(candidates):
-        inner = _distance(obstacle.astype(bool))
-        half = ndi.maximum(inner, lab, candidates)
-        thick[candidates] = 2.0 * np.asarray(half) * resolution >= config.clutter_min_thickness
+        half = label_max(_distance(obstacle.astype(bool)), lab, n)
+        thick[candidates] = 2.0 * half[candidates] * resolution >= config.clutter_min_thickness
     keep = small & (short | thick)
     return keep[lab] & ~free
 
@@ -201,36 +222,38 @@ def _seeds(dist: np.ndarray, resolution: float, config: RoomConfig) -> np.ndarra
         seeded = np.zeros(n, bool)
         if prev_lab is None:
             # top level: parts already joined through passages wider than any door
-            peak = ndi.maximum(dist, lab, np.arange(n)).astype(np.float64)
+            peak = label_max(dist, lab, n)
         else:
-            sel = prev_lab > 0
-            child_of = np.zeros(len(prev_peak), np.int64)
-            child_of[prev_lab[sel]] = lab[sel]
+            parent = parents(prev_lab, lab, len(prev_peak))
             children = np.arange(1, len(prev_peak))
-            parents = child_of[children]
-            np.maximum.at(peak, parents, prev_peak[children])
+            parent = parent[children]
+            np.maximum.at(peak, parent, prev_peak[children])
             # children that count as rooms at this junction
             ratio = prev_peak[children] / (t + 1.0)
             core = prev_area[children]
             significant = prev_seeded[children] | (
                 (ratio >= config.min_width_ratio) & (core >= core_px)) | (
                 (ratio >= config.large_width_ratio) & (core >= large_px))
-            sig_count = np.bincount(parents[significant], minlength=n)
-            new_seed = significant & (sig_count[parents] >= 2) & ~prev_seeded[children]
-            for c in children[new_seed]:
-                n_seeds += 1
-                markers[(prev_lab == c) & (markers == 0)] = n_seeds
-            seeded_children = significant & (sig_count[parents] >= 1)
-            seeded[parents[seeded_children & (prev_seeded[children] | new_seed)]] = True
+            sig_count = np.bincount(parent[significant], minlength=n)
+            new_seed = significant & (sig_count[parent] >= 2) & ~prev_seeded[children]
+            if new_seed.any():
+                ids = np.zeros(len(prev_peak), np.int32)
+                ids[children[new_seed]] = np.arange(n_seeds + 1, n_seeds + 1 + new_seed.sum())
+                n_seeds += int(new_seed.sum())
+                fresh = ids[prev_lab]
+                np.copyto(markers, fresh, where=(markers == 0) & (fresh > 0))
+            seeded[parent[prev_seeded[children] | new_seed]] = True
         seeded[0] = False
         prev_lab, prev_peak, prev_seeded, prev_area = lab, peak, seeded, area
     # free areas that never met another room: one seed each, if the area is large enough
     room_px = config.min_room_area / resolution ** 2
-    for c in np.flatnonzero(~prev_seeded):
-        if c == 0 or prev_area[c] < max(room_px, 1):
-            continue
-        n_seeds += 1
-        markers[prev_lab == c] = n_seeds
+    alone = ~prev_seeded & (prev_area >= max(room_px, 1))
+    alone[0] = False
+    if alone.any():
+        ids = np.zeros(len(alone), np.int32)
+        ids[alone] = np.arange(n_seeds + 1, n_seeds + 1 + alone.sum())
+        fresh = ids[prev_lab]
+        np.copyto(markers, fresh, where=fresh > 0)
     return markers
 
 
@@ -276,10 +299,22 @@ def _absorb_small(labels: np.ndarray, free: np.ndarray, resolution: float,
             break
     # isolated specks: nearest labelled cell
     loose = free & (labels == 0)
-    if loose.any() and labels.any() and config.attach_distance > 0:
-        d, (ri, ci) = ndi.distance_transform_edt(labels == 0, return_indices=True)
-        near = loose & (d * resolution <= config.attach_distance)
-        labels[near] = labels[ri[near], ci[near]]
+    reach = int(config.attach_distance / resolution)
+    if loose.any() and labels.any() and reach > 0:
+        # nearest room cell, in windows around the specks (most of the map has none)
+        n, comp, stats, _ = cv2.connectedComponentsWithStats(loose.view(np.uint8),
+                                                             connectivity=8, ltype=cv2.CV_32S)
+        h, w = labels.shape
+        for k in range(1, n):
+            x, y, bw, bh = stats[k, :4]
+            ys = slice(max(0, y - reach), min(h, y + bh + reach))
+            xs = slice(max(0, x - reach), min(w, x + bw + reach))
+            win = labels[ys, xs]
+            if not win.any():
+                continue
+            d, (ri, ci) = ndi.distance_transform_edt(win == 0, return_indices=True)
+            near = (comp[ys, xs] == k) & (d <= reach)
+            win[near] = win[ri[near], ci[near]]
     return labels
 
 
@@ -300,11 +335,11 @@ def _assign_ids(labels: np.ndarray, previous: RoomSegmentation | None,
     enough (greedy, largest overlap first, one to one), fresh ids from ``next_id`` else
     (in raster order of the segments' first cells, so a fresh map is numbered 1, 2, ...)."""
     flat = labels.ravel()
-    present, first = np.unique(flat, return_index=True)
-    keep = present > 0
-    present, first = present[keep], first[keep]
-    order = present[np.argsort(first)]
-    new_id = np.zeros(int(flat.max()) + 1, np.int64)
+    n = int(flat.max()) + 1
+    first = first_cells(labels, n)
+    present = np.flatnonzero(first >= 0)
+    order = present[np.argsort(first[present], kind='stable')]
+    new_id = np.zeros(n, np.int64)
     taken: set[int] = set()
     if previous is not None and previous.labels.size:
         ov = _overlaps(labels, previous.labels, offset)
@@ -341,27 +376,27 @@ def _overlaps(labels: np.ndarray, old: np.ndarray,
     m = (a > 0) & (b > 0)
     if not m.any():
         return {}
-    key = a[m] * (int(b.max()) + 1) + b[m]
-    keys, counts = np.unique(key, return_counts=True)
     base = int(b.max()) + 1
-    return {(int(k // base), int(k % base)): int(c) for k, c in zip(keys, counts)}
+    counts = np.bincount(a[m] * base + b[m])
+    keys = np.flatnonzero(counts)
+    return {(int(k // base), int(k % base)): int(counts[k]) for k in keys}
 
 
 # -- description ----------------------------------------------------------------------------
 def _describe_rooms(labels: np.ndarray, dist: np.ndarray, resolution: float,
-                    config: RoomConfig) -> tuple[Room, ...]:
-    ids = np.unique(labels)
-    ids = ids[ids > 0]
+                    config: RoomConfig, origin: tuple[int, int] = (0, 0)) -> tuple[Room, ...]:
+    """The rooms of ``labels`` (a window whose cell (0, 0) is ``origin`` of the full grid)."""
+    n = int(labels.max()) + 1
+    area, srow, scol = label_moments(labels, n)
+    ids = np.flatnonzero(area)
     if len(ids) == 0:
         return ()
-    rows, cols = np.indices(labels.shape)
-    area = ndi.sum_labels(np.ones_like(labels), labels, ids)
-    cr = ndi.mean(rows, labels, ids)
-    cc = ndi.mean(cols, labels, ids)
-    peak = ndi.maximum(dist, labels, ids)
+    cr = srow[ids] / area[ids] + origin[0]
+    ccol = scol[ids] / area[ids] + origin[1]
+    peak = label_max(dist, labels, n)[ids]
     rooms = []
     for i, rid in enumerate(ids):
-        area_m2 = float(area[i]) * resolution ** 2
+        area_m2 = float(area[rid]) * resolution ** 2
         width_m = 2.0 * float(peak[i]) * resolution
         elongation = area_m2 / max(width_m ** 2, 1e-9)
         if elongation >= config.corridor_min_elongation and width_m <= config.corridor_max_width:
@@ -370,14 +405,16 @@ def _describe_rooms(labels: np.ndarray, dist: np.ndarray, resolution: float,
             kind = 'hall'
         else:
             kind = 'room'
-        rooms.append(Room(int(rid), area_m2, (float(cr[i]), float(cc[i])), kind))
+        rooms.append(Room(int(rid), area_m2, (float(cr[i]), float(ccol[i])), kind))
     return tuple(rooms)
 
 
-def find_doors(labels: np.ndarray, resolution: float) -> tuple[Door, ...]:
+def find_doors(labels: np.ndarray, resolution: float,
+               origin: tuple[int, int] = (0, 0)) -> tuple[Door, ...]:
     """The cut lines between 4-adjacent rooms of ``labels``: one door per connected stretch
     of shared border (two rooms joined by two doorways have two doors), ids 1, 2, ... in
-    (rooms, first cell) order."""
+    (rooms, first cell) order. ``origin``: (row, col) added to the cells (``labels`` is a
+    window of a larger grid)."""
     cells: dict[tuple[int, int], list[np.ndarray]] = {}
     for axis in (0, 1):
         a = labels[:, :-1] if axis == 1 else labels[:-1, :]
@@ -396,6 +433,7 @@ def find_doors(labels: np.ndarray, resolution: float) -> tuple[Door, ...]:
     for key in sorted(cells):
         pts = np.unique(np.concatenate(cells[key]), axis=0).astype(np.int32)
         for part in _stretches(pts):
+            part = part + np.array(origin, np.int32)
             doors.append(_door(len(doors) + 1, key, part, resolution))
     return tuple(doors)
 

@@ -1,0 +1,158 @@
+"""Compiled loops of the room segmentation (numba): the seeded watershed flood, per-label
+reductions.
+
+The flood uses a hierarchical queue. scipy's ``watershed_ift`` breaks ties in an order that
+lets one seed's front run along the equal-distance plateaus beside walls into the
+neighbouring rooms; this flood is the classic one (Meyer): cells are taken level by level,
+highest first, and first in, first out within a level, so on a plateau each seed's front
+advances one cell per step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _flood(level: np.ndarray, labels: np.ndarray, n_levels: int) -> None:
+    h, w = level.shape
+    n = h * w
+    lev = level.ravel()
+    lab = labels.ravel()
+    nxt = np.full(n, -1, np.int64)
+    head = np.full(n_levels, -1, np.int64)
+    tail = np.full(n_levels, -1, np.int64)
+    queued = np.zeros(n, np.bool_)
+    for p in range(n):
+        if lab[p] > 0 and lev[p] >= 0:
+            queued[p] = True
+            q = lev[p]
+            if tail[q] < 0:
+                head[q] = p
+            else:
+                nxt[tail[q]] = p
+            tail[q] = p
+    cur = n_levels - 1
+    while cur >= 0:
+        p = head[cur]
+        if p < 0:
+            cur -= 1
+            continue
+        head[cur] = nxt[p]
+        if head[cur] < 0:
+            tail[cur] = -1
+        r = p // w
+        c = p - r * w
+        for dr in range(-1, 2):
+            rr = r + dr
+            if rr < 0 or rr >= h:
+                continue
+            for dc in range(-1, 2):
+                cc = c + dc
+                if (dr == 0 and dc == 0) or cc < 0 or cc >= w:
+                    continue
+                q = rr * w + cc
+                if queued[q] or lev[q] < 0:
+                    continue
+                queued[q] = True
+                lab[q] = lab[p]
+                ql = min(lev[q], cur)
+                if tail[ql] < 0:
+                    head[ql] = q
+                else:
+                    nxt[tail[ql]] = q
+                tail[ql] = q
+
+
+def flood(level: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """Grow ``seeds`` over the cells with ``level >= 0``, high levels first.
+
+    Args:
+        level: (H, W) int32 flooding level (higher is flooded earlier; < 0: never flooded).
+        seeds: (H, W) int32 seed labels (0 = none).
+
+    Returns:
+        (H, W) int32 labels: every cell reachable from a seed through cells of level >= 0
+        (8-connected) gets the label of the seed whose front reaches it first along the path
+        of highest minimum level; others keep 0.
+    """
+    level = np.ascontiguousarray(level, dtype=np.int32)
+    labels = np.ascontiguousarray(seeds, dtype=np.int32).copy()
+    if level.size == 0:
+        return labels
+    n_levels = int(max(level.max(), 0)) + 1
+    _flood(level, labels, n_levels)
+    return labels
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _label_max(values: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
+    out = np.full(n, -np.inf)
+    v = values.ravel()
+    lab = labels.ravel()
+    for p in range(lab.size):
+        k = lab[p]
+        if k > 0 and v[p] > out[k]:
+            out[k] = v[p]
+    return out
+
+
+def label_max(values: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
+    """(n,) float64 largest ``values`` per label 1..n-1 of ``labels`` (-inf where a label has
+    no cell; entry 0 is -inf): scipy's ``ndimage.maximum`` without its sort."""
+    return _label_max(np.ascontiguousarray(values), np.ascontiguousarray(labels), int(n))
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _parents(child: np.ndarray, parent: np.ndarray, n_child: int) -> np.ndarray:
+    out = np.zeros(n_child, np.int64)
+    c = child.ravel()
+    p = parent.ravel()
+    for i in range(c.size):
+        if c[i] > 0:
+            out[c[i]] = p[i]
+    return out
+
+
+def parents(child: np.ndarray, parent: np.ndarray, n_child: int) -> np.ndarray:
+    """(n_child,) label in ``parent`` of each label of ``child`` (nested partitions: every
+    child label lies inside one parent label); entry 0 is 0."""
+    return _parents(np.ascontiguousarray(child), np.ascontiguousarray(parent), int(n_child))
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _first_cells(labels: np.ndarray, n: int) -> np.ndarray:
+    out = np.full(n, -1, np.int64)
+    lab = labels.ravel()
+    for p in range(lab.size):
+        k = lab[p]
+        if k > 0 and out[k] < 0:
+            out[k] = p
+    return out
+
+
+def first_cells(labels: np.ndarray, n: int) -> np.ndarray:
+    """(n,) flat index of the first cell (raster order) of each label 1..n-1, -1 if absent."""
+    return _first_cells(np.ascontiguousarray(labels), int(n))
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _label_moments(labels: np.ndarray, n: int):
+    count = np.zeros(n, np.int64)
+    srow = np.zeros(n, np.float64)
+    scol = np.zeros(n, np.float64)
+    h, w = labels.shape
+    for r in range(h):
+        for c in range(w):
+            k = labels[r, c]
+            if k > 0:
+                count[k] += 1
+                srow[k] += r
+                scol[k] += c
+    return count, srow, scol
+
+
+def label_moments(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(n,) cell count, sum of rows and sum of columns per label of ``labels`` (2-D)."""
+    return _label_moments(np.ascontiguousarray(labels), int(n))
