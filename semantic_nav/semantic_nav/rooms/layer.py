@@ -206,3 +206,18 @@ def room_layer_from_map(smap: SemanticMap, observations: PlaceObservations | Non
     seg = segment_rooms(free_cells(smap), smap.geometry.resolution, previous=previous,
                         **kwargs)
     return build_room_layer(smap, seg, observations, config)
+
+
+def room_outline(layer: RoomLayer, room_id: int) -> np.ndarray:
+    """(N, 2) float64 [m]: the outer boundary of room ``room_id``'s largest connected part, as
+    the centres of its boundary cells in order (OpenCV's border following); empty if the room
+    has no cells."""
+    import cv2
+
+    mask = (layer.room_ids == room_id).astype(np.uint8)
+    if not mask.any():
+        return np.zeros((0, 2))
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contour = max(contours, key=len)[:, 0, :]          # (N, 2) (col, row)
+    x, y = layer.geometry.cell_to_world(contour[:, 1], contour[:, 0])
+    return np.stack([x, y], axis=1)

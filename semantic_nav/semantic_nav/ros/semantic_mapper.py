@@ -20,6 +20,10 @@ Publishes (latched: reliable + transient local, depth 1)
   (geometry_msgs/PoseWithCovarianceStamped, map frame, at most every ``robot_pose_period`` of
   odometry time: the newest odometry carried into the map frame, with the iSAM2 covariance),
   ``semantic_map/map_to_odom`` (geometry_msgs/TransformStamped; deprecated, use ``/tf``),
+  ``semantic_map/rooms`` (semantic_nav_msgs/RoomArray: the room layer, names, labels,
+  confidence, outlines, doors and the room id of every cell) and ``semantic_map/rooms/markers``
+  (visualization_msgs/MarkerArray: outlines, names with confidence, doors), segmented and
+  labelled in a worker thread at most every ``rooms_period`` (``rooms: false`` turns it off),
   ``/diagnostics``.
 Broadcasts
   ``map → odom`` on ``/tf`` every ``tf_publish_period`` from its own thread (so a re-render
@@ -48,7 +52,7 @@ from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from nav_msgs.msg import Path as PathMsg
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
-from semantic_nav_msgs.msg import PlacePosterior
+from semantic_nav_msgs.msg import PlacePosterior, RoomArray
 from sensor_msgs.msg import LaserScan
 from std_srvs.srv import Empty, Trigger
 from visualization_msgs.msg import MarkerArray
@@ -74,12 +78,16 @@ from semantic_nav.ros.mapping_conversions import (
     LABELS_TOPIC,
     MAP_TO_ODOM_TOPIC,
     ROBOT_POSE_TOPIC,
+    ROOM_MARKERS_TOPIC,
+    ROOMS_TOPIC,
     TRAJECTORY_TOPIC,
     labels_marker_array,
     map_to_odom_msg,
     odometry_from_msg,
     pose_with_covariance_from_msg,
     robot_pose_to_msg,
+    room_array_msg,
+    room_markers,
     scan_from_msg,
 )
 from semantic_nav.ros.tf_io import PeriodicTransform, TfListener
@@ -140,6 +148,12 @@ PARAMS = (
           'consumers may use it for newer odometry)', min=0.0, max=10.0, read_only=True),
     Param('tf_cache_time', 10.0, 'seconds of /tf history kept per frame', min=0.5, max=600.0,
           read_only=True),
+    Param('rooms', True, 'segment the map into rooms and label them (semantic_map/rooms), in a '
+          'worker thread', read_only=True),
+    Param('rooms_period', 5.0, 'seconds (wall clock) between room segmentations of a changed '
+          'map, at least', min=0.1, max=3600.0, read_only=True),
+    Param('rooms_config_file', '', 'rooms.yaml to use ("" = the shipped config/rooms.yaml)',
+          read_only=True),
 )
 #: Scans held while the laser mount is unknown (at most; older ones are dropped and counted).
 _MOUNT_QUEUE = 400
@@ -151,6 +165,7 @@ class SemanticMapperNode(ManagedNode):
     def __init__(self, **kwargs):
         self.mapper: SemanticMapper | None = None
         self.map_to_odom_tf: PeriodicTransform | None = None
+        self.room_worker = None
         super().__init__('semantic_mapper', **kwargs)
 
     def configure(self) -> None:
@@ -203,10 +218,35 @@ class SemanticMapperNode(ManagedNode):
         self.create_service(Trigger, '~/save_map', self._on_save)
         self.create_service(Empty, '~/clear', self._on_clear)
         self.create_timer(self.params['publish_period'], self.publish_map)
+        self._configure_rooms(labels)
         if self.params['publish_tf']:
             self.map_to_odom_tf = PeriodicTransform(
                 self, self.frames.map, self.frames.odom, self.params['tf_publish_period'],
                 self.params['transform_tolerance'], self.health)
+
+    def _configure_rooms(self, labels) -> None:
+        from semantic_nav.rooms import load_room_config
+        from semantic_nav.rooms.worker import RoomWorker
+
+        self._colours = labels.colours
+        self._rooms_submitted_at = -math.inf
+        self._rooms_version = -1
+        if not self.params['rooms']:
+            return
+        config = load_room_config(self.params['rooms_config_file'] or None)
+        self._rooms_pub = self.create_publisher(RoomArray, ROOMS_TOPIC, LATCHED_QOS)
+        self._room_markers_pub = self.create_publisher(MarkerArray, ROOM_MARKERS_TOPIC,
+                                                       LATCHED_QOS)
+        self.room_worker = RoomWorker(config, on_error=self._on_room_error)
+        self.create_timer(min(self.params['publish_period'], 1.0), self.publish_rooms)
+
+    def _on_room_error(self, exc: Exception) -> None:   # from the worker thread
+        self.health.reject('rooms_failed', f'{type(exc).__name__}: {exc}')
+
+    def _stop_rooms(self) -> None:
+        if self.room_worker is not None:
+            self.room_worker.stop()
+        self.room_worker = None
 
     def _remove_stale_saves(self) -> None:
         """What a save killed before (kill -9, power loss) left beside ``save_path``:
@@ -231,6 +271,7 @@ class SemanticMapperNode(ManagedNode):
 
     def cleanup(self) -> None:
         # the broadcaster's publisher was made on configure: ManagedNode destroys it
+        self._stop_rooms()
         if self.map_to_odom_tf is not None:
             self.map_to_odom_tf.stop()
         self.map_to_odom_tf = None
@@ -238,6 +279,7 @@ class SemanticMapperNode(ManagedNode):
         self.mapper = None
 
     def destroy_node(self) -> None:
+        self._stop_rooms()
         if self.map_to_odom_tf is not None:
             self.map_to_odom_tf.stop()
         super().destroy_node()
@@ -402,6 +444,37 @@ class SemanticMapperNode(ManagedNode):
         poses = self.mapper.keyframe_poses()
         self._path_pub.publish(path_msg([Pose2D(*p) for p in poses], smap.stamp_ns,
                                         smap.geometry.frame_id))
+        self._submit_rooms(smap)
+        return True
+
+    def _submit_rooms(self, smap) -> None:
+        """Hand a changed map to the room worker, at most every ``rooms_period``."""
+        if self.room_worker is None or self.mapper.map_version == self._rooms_version:
+            return
+        now = time.monotonic()
+        if now - self._rooms_submitted_at < self.params['rooms_period']:
+            return
+        from semantic_nav.rooms.observations import mapper_observations
+
+        self._rooms_submitted_at = now
+        self._rooms_version = self.mapper.map_version
+        self.room_worker.submit(smap, mapper_observations(self.mapper), self.mapper.map_version)
+
+    def publish_rooms(self) -> bool:
+        """Publish the room worker's newest result (once); True if it published."""
+        if self.room_worker is None:
+            return False
+        if self.mapper is not None and self.mapper.map_version != self._rooms_version \
+                and self.mapper.num_keyframes:
+            self._submit_rooms(self.mapper.snapshot())   # a change publish_map throttled
+        result = self.room_worker.take()
+        if result is None:
+            return False
+        layer, _ = result
+        stamp = self.get_clock().now().nanoseconds
+        self._rooms_pub.publish(room_array_msg(layer, stamp))
+        self._room_markers_pub.publish(room_markers(layer, self._colours, stamp))
+        self.health.ok('rooms')
         return True
 
     def publish_robot_pose(self, force: bool = False) -> bool:
@@ -455,6 +528,14 @@ class SemanticMapperNode(ManagedNode):
             response.message = f'could not save to {path}: {type(exc).__name__}: {exc}'
             self.get_logger().error(f'{response.message}\n{traceback.format_exc()}')
             return response
+        rooms = self.room_worker.latest_with_map() if self.room_worker is not None else None
+        if rooms is not None:
+            from semantic_nav.rooms.files import save_room_layer
+
+            try:
+                save_room_layer(rooms[1], rooms[0], Path(path), flat_first=False)
+            except (OSError, ValueError) as exc:
+                self.get_logger().error(f'saved the map, but not its rooms: {exc}')
         response.success = True
         response.message = f'saved {saved.header} and {saved.occupancy_yaml}'
         self.get_logger().info(response.message)
@@ -470,6 +551,9 @@ class SemanticMapperNode(ManagedNode):
 
     def _on_clear(self, request: Empty.Request, response: Empty.Response):
         self.mapper.clear()
+        if self.room_worker is not None:
+            self.room_worker.reset()
+            self._rooms_version = -1
         self._scan_gaps.reset()
         self.tf_odometry.reset()
         self._robot_pose_stamp = None
