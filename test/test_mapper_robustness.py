@@ -237,9 +237,9 @@ def test_a_guess_far_from_the_reference_builds_no_field(monkeypatch):
     reference = ReferenceCloud(points, 0.05)
 
     def no_field(*args):
-        raise AssertionError('a likelihood field spanning 400 km was built')
+        raise AssertionError('a likelihood grid spanning 400 km was built')
 
-    monkeypatch.setattr(ReferenceCloud, 'likelihood_field', no_field)
+    monkeypatch.setattr(ReferenceCloud, 'likelihood_grid', no_field)
     gates = MatchGates(10, 0.1, 0.0, 1.0, 0.0)
     result = match(points, reference, np.array([400_000.0, 0.0, 0.0]), (0.3, 0.3, 0.2),
                    0.05, math.radians(1), 10, 0.3, gates)
@@ -364,17 +364,22 @@ def test_a_failing_rerender_restores_the_grid_bit_for_bit(drive, monkeypatch, tm
 
     monkeypatch.setattr(SemanticMapper, 'rerender', half_done_rerender)
     j = half
+    # re-renders wait for the next map read (settle): the failure happens there
     while not fired:
-        grid = (mapper.grid.occupancy.copy(), mapper.grid.known.copy(),
-                mapper.grid.layers.copy())
         keyframes = mapper.num_keyframes
         feed(mapper, drive[j:j + 1])
         j += 1
-    assert rec.rejected.count('scan_failed') == 1 and mapper.num_keyframes == keyframes
+        grid = (mapper.grid.occupancy.copy(), mapper.grid.known.copy(),
+                mapper.grid.layers.copy())
+        mapper.settle()
+    assert rec.rejected.count('rerender_failed') == 1 and mapper.num_keyframes >= keyframes
     assert 'grid re-rendered' in rec.problems[-1]
     np.testing.assert_array_equal(mapper.grid.occupancy, grid[0])
     np.testing.assert_array_equal(mapper.grid.known, grid[1])
     np.testing.assert_array_equal(mapper.grid.layers, grid[2])
+    assert mapper._rerender_pending          # retried at the next read
+    mapper.settle()
+    assert not mapper._rerender_pending and rec.rejected.count('rerender_failed') == 1
     consistent(mapper)
     before = mapper.stats.accepted['scan_integrated']
     assert feed(mapper, drive[j:]) == []

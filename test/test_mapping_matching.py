@@ -115,10 +115,13 @@ def test_corrected_logs_give_clean_maps():
         log, plain = _map_log(name, scan_matching={'enabled': False},
                               loop_closure={'enabled': False})
         _, slam = _map_log(name)
-        # the SLAM back end must not degrade already corrected poses: its map is at least as
-        # crisp (a blurred or doubled wall has more occupied cells)
+        # the SLAM back end must not degrade already corrected poses: its map is about as
+        # crisp (a blurred or doubled wall has more occupied cells; a wrong closure, several
+        # per cent more). It settles ~0.18 m rms from GMapping's poses, and the count moves
+        # by about 1 % with numerically tiny changes of the matcher (11172-11330 measured
+        # against 11173 with the poses as given)
         crisp = occupied_cells(slam.snapshot().occupancy_state())
-        assert crisp <= 1.01 * occupied_cells(plain.snapshot().occupancy_state()), name
+        assert crisp <= 1.02 * occupied_cells(plain.snapshot().occupancy_state()), name
         _, estimate, _ = compare_with_reference(log, log, slam.scan_trajectory()[1])
         assert estimate.rms < 0.25, name
 

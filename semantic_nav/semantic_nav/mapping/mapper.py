@@ -206,7 +206,7 @@ class _Checkpoint:
 
 
 #: Attributes a rollback restores as they were (references: they are replaced, never mutated).
-_ROLLBACK_SCALARS = ('_last_integrated', '_last_semantic',
+_ROLLBACK_SCALARS = ('_last_integrated', '_last_semantic', '_rerender_pending',
                      '_last_loop_keyframe', '_latest_pose', '_newest_beams', '_travel',
                      '_last_travel_pose', '_stamp_ns')
 
@@ -257,6 +257,7 @@ class SemanticMapper:
         self.graph = PoseGraph(cfg.pose_graph, warn=self._warn)
         self._keyframes: list[_Keyframe] = []
         self._rendered = np.zeros((0, 3))
+        self._rerender_pending = False
         self._map_from_odom_start = map_from_odom
         # odometry history (stamps ascending), with the correction applied after jumps
         self._odom_stamps: list[int] = []
@@ -968,7 +969,22 @@ class SemanticMapper:
         if len(estimate) > n_old:
             self._rendered = np.vstack([self._rendered, estimate[n_old:]])
         if n_old:
-            self.rerender(estimate[:n_old])
+            # the old keyframes are re-rendered when the map is next read (settle()): one
+            # re-render for all the optimisations in between, not one each
+            self._rerender_pending = True
+
+    def settle(self) -> None:
+        """Bring the grid up to the current estimate: re-render the keyframes the
+        optimisations since the last call moved (see :meth:`rerender`). Every map reader
+        (``snapshot``, ``map_version``, ``save``) calls it; a failure is rolled back like any
+        item (``rerender_failed``) and retried at the next read."""
+        if self._rerender_pending or self._grid_stale:
+            self._transaction('rerender', self._settle_now)
+
+    def _settle_now(self) -> None:
+        if self._rerender_pending:
+            self.rerender(self.graph.estimate()[:len(self._rendered)])
+            self._rerender_pending = False
 
     # -- re-rendering ------------------------------------------------------------------------
     def rerender(self, estimate: np.ndarray) -> float:
@@ -1034,6 +1050,7 @@ class SemanticMapper:
         start = time.perf_counter()
         if use_estimate:
             self._rendered = self.graph.estimate().copy()
+            self._rerender_pending = False
         st = self.store
         ev_all = np.arange(st.num_events, dtype=np.int64)
         if ev_all.size:
@@ -1271,6 +1288,7 @@ class SemanticMapper:
                          correction.compose(self._odom_correction))
 
     def snapshot(self) -> SemanticMap:
+        self.settle()
         meta = {'keyframes': self.num_keyframes, 'loop_closures': len(self.loop_closures),
                 'scans_integrated': self.stats.accepted['scan_integrated'],
                 'posteriors_integrated': self.stats.accepted['posterior_integrated'],
@@ -1280,6 +1298,7 @@ class SemanticMapper:
     @property
     def map_version(self) -> int:
         """Changes whenever the grid changed (to republish only when needed)."""
+        self.settle()
         return self.grid.version
 
     def save(self, base: str | Path):

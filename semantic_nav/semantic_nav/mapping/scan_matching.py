@@ -1,14 +1,16 @@
 """2D scan matching for the pose graph: correlative search, then point-to-line ICP.
 
-Written for the project on numpy/scipy (``scipy.spatial.cKDTree``) with one compiled kernel
-(numba) for the brute-force correlative search:
+Written for the project on numpy/scipy (``scipy.spatial.cKDTree``) and the compiled
+correlative search of :mod:`semantic_nav.mapping.correlative`:
 
-1. **Correlative search** (Olson, ICRA 2009): the reference points are rasterised into a
-   likelihood field ``exp(-d² / 2σ²)`` (``d`` from a Euclidean distance transform, σ = the
-   search resolution); every pose of a window (x, y at the field resolution, θ at
-   ``angle_step``) is scored by the mean field value under the transformed query points. The
-   best pose seeds ICP; the best score among hypotheses *distinct* from it (more than two
-   cells or two angle steps away) measures ambiguity (a featureless corridor has a ridge).
+1. **Correlative search** (Olson, ICRA 2009): the reference cloud keeps a likelihood grid
+   ``exp(-d² / 2σ²)`` (σ = the search resolution) with max-pooled levels; a branch-and-bound
+   search (Hess et al., ICRA 2016) finds the best pose of the window (x, y at the grid
+   resolution, θ at ``angle_step``) by mean likelihood under the transformed query points,
+   exactly as an exhaustive search would. The best pose seeds ICP; when the gates ask for a
+   score margin, the best score among poses *distinct* from it (more than
+   ``DISTINCT_CELLS`` cells or ``DISTINCT_STEPS`` angle steps away) measures ambiguity (a
+   featureless corridor has a ridge).
 2. **Point-to-line ICP** (Censi, ICRA 2008, in its Gauss-Newton form): reference normals from
    the principal axes of each point's neighbours; correspondences within
    ``icp_max_distance``; Huber-weighted residuals.
@@ -26,10 +28,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
-from scipy.ndimage import distance_transform_edt
 from scipy.spatial import cKDTree
 
+from semantic_nav.mapping.correlative import KERNEL_RADIUS, LikelihoodGrid, search
 from semantic_nav.mapping.graph_files import compose
 
 
@@ -39,7 +40,10 @@ def thin_points(points: np.ndarray, spacing: float) -> np.ndarray:
     if spacing <= 0 or len(points) == 0:
         return points
     cells = np.floor(points / spacing).astype(np.int64)
-    _, first = np.unique(cells, axis=0, return_index=True)
+    cells -= cells.min(axis=0)
+    # one int64 key per cell: np.unique on it is much faster than on rows (axis=0)
+    keys = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
+    _, first = np.unique(keys, return_index=True)
     return points[np.sort(first)]
 
 
@@ -57,7 +61,7 @@ class ReferenceCloud:
         self.points = thin_points(points, spacing)
         self.tree = cKDTree(self.points) if len(self.points) else None
         self.normals, self.planarity = self._normals()
-        self._fields: dict = {}
+        self._grids: dict[float, LikelihoodGrid] = {}
 
     def __len__(self) -> int:
         return len(self.points)
@@ -70,28 +74,24 @@ class ReferenceCloud:
         _, idx = self.tree.query(self.points, k=k)
         nb = self.points[idx]                                   # (n, k, 2)
         centred = nb - nb.mean(axis=1, keepdims=True)
-        cov = np.einsum('nki,nkj->nij', centred, centred) / k
-        w, v = np.linalg.eigh(cov)                              # ascending
-        normals = v[:, :, 0]
-        planarity = 1.0 - w[:, 0] / np.maximum(w[:, 1], 1e-12)
+        a = np.einsum('nk,nk->n', centred[:, :, 0], centred[:, :, 0]) / k
+        b = np.einsum('nk,nk->n', centred[:, :, 0], centred[:, :, 1]) / k
+        c = np.einsum('nk,nk->n', centred[:, :, 1], centred[:, :, 1]) / k
+        # closed-form eigen-decomposition of the 2 × 2 covariances [[a, b], [b, c]]
+        mean, radius = 0.5 * (a + c), np.hypot(0.5 * (a - c), b)
+        small, large = mean - radius, mean + radius
+        # eigenvector of the small eigenvalue: the normal (any sign: ICP is sign-free)
+        angle = 0.5 * np.arctan2(2.0 * b, a - c) + 0.5 * np.pi
+        normals = np.column_stack((np.cos(angle), np.sin(angle)))
+        planarity = 1.0 - np.maximum(small, 0.0) / np.maximum(large, 1e-12)
         return normals, planarity
 
-    def likelihood_field(self, resolution: float, bounds: tuple[float, float, float, float]):
-        """(field (H, W) float32, x0, y0) covering ``bounds`` (x_min, y_min, x_max, y_max)."""
-        key = (resolution, bounds)
-        if key not in self._fields:
-            x0, y0 = bounds[0], bounds[1]
-            w = int(math.ceil((bounds[2] - x0) / resolution)) + 1
-            h = int(math.ceil((bounds[3] - y0) / resolution)) + 1
-            occupied = np.zeros((h, w), bool)
-            cols = np.floor((self.points[:, 0] - x0) / resolution).astype(np.int64)
-            rows = np.floor((self.points[:, 1] - y0) / resolution).astype(np.int64)
-            inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
-            occupied[rows[inside], cols[inside]] = True
-            distance = distance_transform_edt(~occupied) * resolution
-            field = np.exp(-0.5 * (distance / resolution) ** 2).astype(np.float32)
-            self._fields = {key: (field, x0, y0)}  # one cached field is enough
-        return self._fields[key]
+    def likelihood_grid(self, resolution: float) -> LikelihoodGrid:
+        """The reference's likelihood grid at ``resolution`` [m/cell], built once and kept
+        (every search against this cloud at that resolution reuses it)."""
+        if resolution not in self._grids:
+            self._grids = {resolution: LikelihoodGrid(self.points, resolution)}
+        return self._grids[resolution]
 
 
 @dataclass(frozen=True)
@@ -109,58 +109,13 @@ class MatchResult:
     reason: str = ''
 
 
-@njit(cache=True, nogil=True)
-def _correlate(field, x0, y0, res, qx, qy, cx, cy, thetas, half_x, half_y, stride):
-    """Scores (T, 2*half_y+1, 2*half_x+1): mean field value of the query points for each
-    rotation ``thetas[t]`` and translation (cx + i*stride*res, cy + j*stride*res)."""
-    h, w = field.shape
-    n = qx.shape[0]
-    out = np.zeros((thetas.shape[0], 2 * half_y + 1, 2 * half_x + 1), np.float32)
-    base_c = np.empty(n, np.int64)
-    base_r = np.empty(n, np.int64)
-    for t in range(thetas.shape[0]):
-        c = math.cos(thetas[t])
-        s = math.sin(thetas[t])
-        for p in range(n):
-            px = cx + c * qx[p] - s * qy[p]
-            py = cy + s * qx[p] + c * qy[p]
-            base_c[p] = int(math.floor((px - x0) / res))
-            base_r[p] = int(math.floor((py - y0) / res))
-        for j in range(2 * half_y + 1):
-            dj = (j - half_y) * stride
-            for i in range(2 * half_x + 1):
-                di = (i - half_x) * stride
-                total = 0.0
-                for p in range(n):
-                    r = base_r[p] + dj
-                    cc = base_c[p] + di
-                    if 0 <= r < h and 0 <= cc < w:
-                        total += field[r, cc]
-                out[t, j, i] = total / n
-    return out
-
-
-#: Coarse level of the correlative search: translation steps of this many fine cells, scored
-#: on the fine field max-filtered over the same extent (an upper bound of the fine scores).
-COARSE_STRIDE = 4
-#: Coarse hypotheses refined at full resolution.
-REFINE_TOP = 24
-#: Largest likelihood field a search may build (5000 × 5000 cells, ~0.1 GB as float32 and
-#: ~0.5 GB while the distance transform runs); a match needing more is refused, not tried.
+#: Largest likelihood grid a search may build (5000 × 5000 cells, ~0.1 GB as float32 before
+#: its pooled levels); a reference needing more is refused, not tried.
 MAX_FIELD_CELLS = 25_000_000
-
-
-def _search_bounds(query: np.ndarray, reference: ReferenceCloud, centre: np.ndarray,
-                   window: tuple[float, float, float], resolution: float
-                   ) -> tuple[float, float, float, float]:
-    """(x_min, y_min, x_max, y_max) [m] the likelihood field of a search must cover: the
-    reference and every place a query point can land in the window, padded."""
-    reach = float(np.max(np.hypot(query[:, 0], query[:, 1]))) if len(query) else 0.0
-    pad = (COARSE_STRIDE + 3) * resolution
-    return (round(min(reference.points[:, 0].min(), centre[0] - window[0] - reach) - pad, 3),
-            round(min(reference.points[:, 1].min(), centre[1] - window[1] - reach) - pad, 3),
-            round(max(reference.points[:, 0].max(), centre[0] + window[0] + reach) + pad, 3),
-            round(max(reference.points[:, 1].max(), centre[1] + window[1] + reach) + pad, 3))
+#: Poses count as distinct from the best one (for the ambiguity margin) beyond this many
+#: cells or angle steps from it.
+DISTINCT_CELLS = 10.0
+DISTINCT_STEPS = 2
 
 
 def _out_of_reach(query: np.ndarray, reference: ReferenceCloud, centre: np.ndarray,
@@ -175,69 +130,10 @@ def _out_of_reach(query: np.ndarray, reference: ReferenceCloud, centre: np.ndarr
     return max(gap_x, gap_y) > margin
 
 
-def correlative_search(query: np.ndarray, reference: ReferenceCloud, centre: np.ndarray,
-                       window: tuple[float, float, float], resolution: float,
-                       angle_step: float) -> tuple[np.ndarray, float, float]:
-    """(best pose, best score, best distinct runner-up score) over the window around
-    ``centre``; scores are mean likelihoods in [0, 1].
-
-    Small windows are searched exhaustively at ``resolution``; larger ones first at
-    ``COARSE_STRIDE`` × ``resolution`` on a max-filtered field (Olson's multi-resolution
-    bound), then the ``REFINE_TOP`` best coarse cells exhaustively at full resolution.
-    """
-    from scipy.ndimage import maximum_filter
-
-    half_t = max(0, int(round(window[2] / angle_step)))
-    thetas = centre[2] + angle_step * np.arange(-half_t, half_t + 1)
-    bounds = _search_bounds(query, reference, centre, window, resolution)
-    field, x0, y0 = reference.likelihood_field(resolution, bounds)
-    qx, qy = query[:, 0].copy(), query[:, 1].copy()
-    half_x = max(0, int(round(window[0] / resolution)))
-    half_y = max(0, int(round(window[1] / resolution)))
-    if half_x * half_y <= 4 * COARSE_STRIDE * COARSE_STRIDE:
-        scores = _correlate(field, x0, y0, resolution, qx, qy, float(centre[0]),
-                            float(centre[1]), thetas, half_x, half_y, 1)
-        t, j, i = np.unravel_index(int(np.argmax(scores)), scores.shape)
-        tt, jj, ii = np.ogrid[:scores.shape[0], :scores.shape[1], :scores.shape[2]]
-        distinct = (np.abs(tt - t) > 2) | (np.abs(jj - j) > 2) | (np.abs(ii - i) > 2)
-        runner_up = float(scores[distinct].max()) if np.any(distinct) else 0.0
-        pose = np.array([centre[0] + (i - half_x) * resolution,
-                         centre[1] + (j - half_y) * resolution, thetas[t]])
-        return pose, float(scores[t, j, i]), runner_up
-    k = COARSE_STRIDE
-    # max over the k×k fine cells that a coarse step covers (offsets 0..k-1 from the cell)
-    upper = maximum_filter(field, size=k, origin=-(k // 2), mode='constant', cval=0.0)
-    chx, chy = -(-half_x // k), -(-half_y // k)
-    coarse = _correlate(upper, x0, y0, resolution, qx, qy, float(centre[0]), float(centre[1]),
-                        thetas, chx, chy, k)
-    # refine the best coarse cells, suppressing the neighbours of each one picked so the
-    # refined hypotheses are spread out: their fine scores measure ambiguity honestly
-    work = coarse.copy()
-    found = []
-    for _ in range(REFINE_TOP):
-        flat = int(np.argmax(work))
-        t, j, i = np.unravel_index(flat, work.shape)
-        if work[t, j, i] <= 0:
-            break
-        work[max(0, t - 3):t + 4, max(0, j - 2):j + 3, max(0, i - 2):i + 3] = -1.0
-        cx = centre[0] + (i - chx) * k * resolution + 0.5 * (k - 1) * resolution
-        cy = centre[1] + (j - chy) * k * resolution + 0.5 * (k - 1) * resolution
-        ts = thetas[max(0, t - 1):t + 2]
-        fine = _correlate(field, x0, y0, resolution, qx, qy, cx, cy, ts, k // 2 + 1,
-                          k // 2 + 1, 1)
-        ft, fj, fi = np.unravel_index(int(np.argmax(fine)), fine.shape)
-        found.append((float(fine[ft, fj, fi]),
-                      np.array([cx + (fi - k // 2 - 1) * resolution,
-                                cy + (fj - k // 2 - 1) * resolution, ts[ft]])))
-    found.sort(key=lambda f: -f[0])
-    best_score, best = found[0]
-    runner_up = 0.0
-    for score, pose in found[1:]:
-        if math.hypot(pose[0] - best[0], pose[1] - best[1]) > 2.5 * k * resolution or \
-                abs(pose[2] - best[2]) > 2.5 * angle_step:
-            runner_up = score
-            break
-    return best, best_score, runner_up
+def _grid_cells(reference: ReferenceCloud, resolution: float) -> float:
+    span = reference.points.max(axis=0) - reference.points.min(axis=0)
+    pad = 2 * (KERNEL_RADIUS + 2)
+    return (span[0] / resolution + pad) * (span[1] / resolution + pad)
 
 
 def icp(query: np.ndarray, reference: ReferenceCloud, initial: np.ndarray, iterations: int,
@@ -300,14 +196,17 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
         # without a likelihood field spanning the guess and the reference
         return MatchResult(False, guess, reason='the window around the guess does not reach '
                            'the reference')
-    bounds = _search_bounds(query, reference, guess, window, resolution)
-    cells = (bounds[2] - bounds[0]) * (bounds[3] - bounds[1]) / resolution ** 2
+    cells = _grid_cells(reference, resolution)
     if cells > MAX_FIELD_CELLS:
         return MatchResult(False, guess, reason=f'search area {cells:.3g} cells exceeds '
                            f'{MAX_FIELD_CELLS}')
-    seed, score, runner_up = correlative_search(query, reference, guess, window, resolution,
-                                                angle_step)
-    margin = (score - runner_up) / score if score > 0 else 0.0
+    found = search(reference.likelihood_grid(resolution), query, guess, window, angle_step,
+                   distinct=(DISTINCT_CELLS, DISTINCT_STEPS) if gates.min_score_margin > 0
+                   else None)
+    seed, score = found.pose, found.score
+    # NaN when no margin is asked for (sequential matching): nothing to gate on
+    margin = math.nan if math.isnan(found.runner_up) else \
+        (score - found.runner_up) / score if score > 0 else 0.0
     pose, hessian = icp(query, reference, seed, icp_iterations, icp_max_distance)
     dist, _ = reference.tree.query(transform(query, pose))
     inliers = dist <= gates.inlier_distance
@@ -326,7 +225,7 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
     if weakest < gates.degeneracy_ratio:
         return MatchResult(False, reason=f'degenerate (weakest direction {weakest:.3g} < '
                            f'{gates.degeneracy_ratio})', **result)
-    if margin < gates.min_score_margin:
+    if gates.min_score_margin > 0 and not margin >= gates.min_score_margin:
         return MatchResult(False, reason=f'ambiguous (score margin {margin:.3f} < '
                            f'{gates.min_score_margin})', **result)
     return MatchResult(True, **result)
