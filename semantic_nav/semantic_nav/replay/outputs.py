@@ -32,7 +32,9 @@ def write_outputs(result: ReplayResult, config: ReplayConfig, directory: Path) -
     saved = mapper.save(directory / config.map_name)
     for key, path in saved.__dict__.items():
         result.files[key] = Path(path).name
+    _rooms(result, config, smap, directory)
     evaluate(result, smap, config)
+    _room_accuracy(result, config, smap)
     _plans(result, config, smap, directory)
     if result.frames:
         _timeline(result, directory)
@@ -59,7 +61,7 @@ def _plans(result: ReplayResult, config: ReplayConfig, smap, directory: Path) ->
         return
     try:
         costs = load_cost_config(config.resolve(config.costs_config), result.labels)
-        planner = SemanticPlanner(smap, costs)
+        planner = SemanticPlanner(smap, costs, rooms=result.rooms)
     except (ValueError, PlanningError) as exc:
         result.notes.append(f'no plans: {exc}')
         return
@@ -84,6 +86,44 @@ def _plans(result: ReplayResult, config: ReplayConfig, smap, directory: Path) ->
         render_plans_png(smap, good, directory / 'plans.png',
                          titles=[plan_title(p) for p in good])
         result.files['plans'] = 'plans.png'
+
+
+# -- rooms -----------------------------------------------------------------------------------
+
+def _rooms(result: ReplayResult, config: ReplayConfig, smap, directory: Path) -> None:
+    """Segment the map into rooms, label them from the posteriors taken inside each, save
+    the room layer beside the map (NAME.rooms.*)."""
+    from semantic_nav.rooms import load_room_config
+    from semantic_nav.rooms.files import save_room_layer
+    from semantic_nav.rooms.layer import room_layer_from_map
+    from semantic_nav.rooms.observations import mapper_observations
+    from semantic_perception.common.config import ConfigError
+
+    try:
+        layer = room_layer_from_map(smap, mapper_observations(result.mapper),
+                                    segmentation_config=load_room_config())
+    except (ValueError, ConfigError) as exc:
+        result.notes.append(f'no room layer: {exc}')
+        return
+    result.rooms = layer
+    for key, path in save_room_layer(smap, layer, directory / config.map_name).items():
+        result.files[key] = path.name
+
+
+def _room_accuracy(result: ReplayResult, config: ReplayConfig, smap) -> None:
+    from semantic_nav.ground_truth import GroundTruthError, load_ground_truth
+    from semantic_nav.replay.result import ground_truth_dir
+    from semantic_nav.rooms.evaluation import room_accuracy
+
+    truth_dir = ground_truth_dir(result.bag, config.ground_truth, config)
+    if result.rooms is None or result.area is None or truth_dir is None:
+        return
+    try:
+        truth = load_ground_truth(truth_dir)
+    except GroundTruthError:
+        return  # said by evaluate()
+    if truth.floor_plan is not None:
+        result.room_accuracy = room_accuracy(result.rooms, smap, truth.floor_plan)
 
 
 # -- figures ---------------------------------------------------------------------------------
@@ -141,8 +181,22 @@ def _summary_yaml(result: ReplayResult, directory: Path) -> None:
         summary['map_area'] = {'accuracy': num(result.area.accuracy),
                                'coverage': num(result.area.coverage),
                                'observed_m2': num(result.area.observed_m2)}
+    if result.rooms is not None:
+        layer = result.rooms
+        summary['rooms'] = {
+            'rooms': len(layer.rooms), 'doors': len(layer.doors),
+            'labelled': sum(r.label is not None for r in layer.rooms),
+            'names': [r.name for r in layer.rooms]}
+        if result.room_accuracy is not None:
+            ra = result.room_accuracy
+            summary['rooms'].update({
+                'label_accuracy': num(ra.label_accuracy), 'rooms_with_truth': len(ra.rooms),
+                'map_area': {'accuracy': num(ra.area.accuracy),
+                             'coverage': num(ra.area.coverage)}})
     summary['plans'] = [{'time': o.time, 'profile': o.plan.profile, 'cost': num(o.plan.cost),
-                         'length_m': num(o.plan.length)} if o.plan is not None else
+                         'length_m': num(o.plan.length),
+                         **({'room': o.plan.goal_room} if o.plan.goal_room else {})}
+                        if o.plan is not None else
                         {'time': o.time, 'error': o.error} for o in result.plans]
     if result.notes:
         summary['notes'] = list(result.notes)
@@ -212,6 +266,7 @@ def _report(result: ReplayResult, config: ReplayConfig) -> Report:
         r.table(['class', 'true area m²', 'labelled m²', 'correct m²', 'precision', 'recall'],
                 [[c.name, f'{c.truth_m2:.1f}', f'{c.labelled_m2:.1f}', f'{c.correct_m2:.1f}',
                   _pct(c.precision), _pct(c.recall)] for c in a.classes])
+    _rooms_section(r, result)
     if result.rejected:
         r.paragraph('Inputs the stack rejected (counted, never fatal):')
         r.table(['reason', 'count'], [[k, str(v)] for k, v in sorted(result.rejected.items())])
@@ -221,10 +276,16 @@ def _report(result: ReplayResult, config: ReplayConfig) -> Report:
         r.paragraph(f'From {_place(config.plans.start)} to {_place(config.plans.goal)}, '
                     'planned on the replayed map with the cost schedule of '
                     'costs.yaml (as the paper\'s Fig. 7).')
-        r.table(['time', 'profile', 'cost', 'length'],
+        if result.rooms is not None:
+            r.paragraph('Goals by place label go to the room with that label that costs least '
+                        'to reach (its deepest cell); profiles with by_room cost every cell of '
+                        'a room at its room\'s label.')
+        r.table(['time', 'profile', 'cost', 'length', 'reached'],
                 [[o.when.strftime('%a %H:%M %Z'), o.plan.profile, f'{o.plan.cost:.1f}',
-                  f'{o.plan.length:.1f} m'] if o.plan is not None else
-                 [o.when.strftime('%a %H:%M %Z'), '—', '—', o.error] for o in result.plans])
+                  f'{o.plan.length:.1f} m', o.plan.goal_room or o.plan.goal_label or '—']
+                 if o.plan is not None else
+                 [o.when.strftime('%a %H:%M %Z'), '—', '—', '—', o.error]
+                 for o in result.plans])
         if 'plans' in result.files:
             r.image('plans.png', 'Plans on the semantic map, one panel per time of day.')
     else:
@@ -235,6 +296,45 @@ def _report(result: ReplayResult, config: ReplayConfig) -> Report:
                                for key, name in sorted(result.files.items())]
             + [['replay.yaml', 'machine-readable summary of this report']])
     return r
+
+
+def _rooms_section(r: Report, result: ReplayResult) -> None:
+    layer = result.rooms
+    if layer is None:
+        return
+    r.heading('Rooms')
+    labelled = sum(room.label is not None for room in layer.rooms)
+    r.paragraph(f'The free space is split into {len(layer.rooms)} rooms at {len(layer.doors)} '
+                f'doors (docs/rooms.md); {labelled} rooms are labelled. A room\'s label is the '
+                'most probable class of the Bayes filter\'s posteriors taken while the robot '
+                'was inside it (frames near its border weigh less), or of its cells\' labels '
+                'when the robot was hardly inside; a room without either is unlabelled.')
+    if 'rooms_png' in result.files:
+        r.image(result.files['rooms_png'], 'Room layer: rooms in the colour of their label, '
+                'names with confidence, doors in red.')
+    ra = result.room_accuracy
+    truth = {t.name: t for t in ra.rooms} if ra is not None else {}
+    header = ['room', 'label', 'confidence', 'from', 'visits', 'kind', 'area m²']
+    if ra is not None:
+        header.append('true class')
+    rows = []
+    for room in layer.rooms:
+        row = [room.name, room.label or 'unlabelled',
+               _pct(room.confidence) if room.label else '—', room.source, str(room.visits),
+               room.kind, f'{room.area_m2:.1f}']
+        if ra is not None:
+            t = truth.get(room.name)
+            row.append('—' if t is None else t.truth + ('' if t.correct else ' (wrong)'))
+        rows.append(row)
+    r.table(header, rows)
+    if ra is not None:
+        cell = result.area
+        r.paragraph(f'Room labels against the floor plan: {ra.correct} of {len(ra.rooms)} rooms '
+                    f'({_pct(ra.label_accuracy)}) carry their true class (a room\'s true class '
+                    'is the majority of its cells\'). Map-area accuracy of the room layer '
+                    f'(every cell of a room carries its label): {_pct(ra.area.accuracy)} at '
+                    f'{_pct(ra.area.coverage)} coverage of the observed free area; the cell '
+                    f'layer above: {_pct(cell.accuracy)} at {_pct(cell.coverage)}.')
 
 
 def _place(value) -> str:
@@ -263,5 +363,8 @@ _FILE_TEXT = {
     'graph': 'keyframe pose graph (g2o)',
     'trajectory': 'optimised trajectory (TUM)',
     'plans': 'day and night plans',
+    'rooms_yaml': 'room layer: rooms (names, labels, confidence, doors)',
+    'rooms_arrays': 'room layer: room id per cell, door cells',
+    'rooms_png': 'room layer picture: labelled rooms and doors',
     'timeline': 'ML vs MAP labels over time',
 }

@@ -55,6 +55,10 @@ class ReplayResult:
     files: dict[str, str] = field(default_factory=dict)
     world: str = ''
     mapper: object = None
+    rooms: object = None
+    """The room layer (semantic_nav.rooms.layer.RoomLayer), None when none was built."""
+    room_accuracy: object = None
+    """semantic_nav.rooms.evaluation.RoomAccuracy against the floor plan, when there is one."""
 
     @property
     def duration_s(self) -> float:
