@@ -168,3 +168,26 @@ def test_room_layer_on_another_grid_is_refused(floor, config):
     small = SemanticMap.empty(dataclasses.replace(smap.geometry, width=10), smap.labels)
     with pytest.raises(PlanningError, match='grid'):
         SemanticPlanner(small, config, rooms=rooms)
+
+
+def test_cli_plans_by_the_saved_rooms_and_lists_them(tmp_path, capsys, floor):
+    from semantic_nav.cli import main as cli_main
+    from semantic_nav.map_files import save_semantic_map
+    from semantic_nav.rooms.files import save_room_layer
+
+    smap, rooms = floor
+    base = tmp_path / 'office'
+    save_semantic_map(smap, base)
+    save_room_layer(smap, rooms, base, png=False)
+    assert cli_main(['plan', str(base), '--start', f'{START[0]},{START[1]}', '--goal',
+                     'office_2', '--profile', 'night']) == 0
+    assert 'goal office_2 -> room office_2' in capsys.readouterr().out
+    png = tmp_path / 'rooms.png'
+    assert cli_main(['rooms', str(base), '--png', str(png)]) == 0
+    out = capsys.readouterr().out
+    assert '4 rooms, 3 doors (saved with the map)' in out and 'kitchen_1' in out
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    # segmented now: the example floor without its saved layer, labelled from its cells
+    assert cli_main(['rooms', str(base), '--segment']) == 0
+    out = capsys.readouterr().out
+    assert 'segmented now, labelled from the cells' in out and ' cells ' in out

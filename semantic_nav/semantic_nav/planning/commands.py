@@ -1,5 +1,5 @@
-"""The planner's ``semantic-nav`` sub-commands: ``plan``, ``regions``, ``schedule`` and
-``example-map``. Argument parsing and printing only; the work is in the planning core."""
+"""The planner's ``semantic-nav`` sub-commands: ``plan``, ``regions``, ``rooms``, ``schedule``
+and ``example-map``. Argument parsing and printing only; the work is in the planning core."""
 
 from __future__ import annotations
 
@@ -48,6 +48,19 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                          help='smaller components are not regions (default 4)')
     regions.set_defaults(func=_cmd_regions)
 
+    rooms = sub.add_parser(
+        'rooms', help='list (and draw) the rooms of a saved map',
+        description='Print the room layer saved with MAP (NAME.rooms.yaml: rooms labelled '
+                    'from the posteriors taken inside them); a map without one, or with '
+                    '--segment, is segmented now and its rooms labelled from its cells only. '
+                    '--png draws the rooms with their names and doors.')
+    rooms.add_argument('map', help=_MAP_HELP)
+    rooms.add_argument('--segment', action='store_true',
+                       help='segment the map now even if it has a saved room layer')
+    rooms.add_argument('--rooms-config', help='rooms.yaml (default: the shipped one)')
+    rooms.add_argument('--png', help='write the room picture here')
+    rooms.set_defaults(func=_cmd_rooms)
+
     schedule = sub.add_parser('schedule', help='print the cost profiles and schedule, or the '
                                                'profile in force at given times')
     schedule.add_argument('--costs', help='costs.yaml (default: the shipped one)')
@@ -77,10 +90,11 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     try:
         config = load_cost_config(args.costs)
         smap = load_semantic_map(args.map)
+        rooms = _saved_rooms(args.map, smap)
         start = parse_point(args.start, 'start')
         goal = parse_goal(args.goal)
         times = _times(args.at, config.schedule.zone)
-        planner = SemanticPlanner(smap, config, smooth=not args.no_smooth)
+        planner = SemanticPlanner(smap, config, smooth=not args.no_smooth, rooms=rooms)
     except (ConfigError, MapFileError, FileNotFoundError, ValueError) as exc:
         return _fail(exc)
     foreign = [n for n in smap.labels.names if n not in _domain_classes(config)]
@@ -99,6 +113,45 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         from semantic_nav.planning.render import render_plans_png
 
         render_plans_png(smap, plans, args.png)
+        print(f'wrote {args.png}')
+    return 0
+
+
+def _saved_rooms(path, smap):
+    """The room layer saved with the map at ``path``, None without one (occupancy-only
+    map_server maps have none)."""
+    from semantic_nav.rooms.files import load_room_layer
+
+    if not len(smap.labels):
+        return None
+    return load_room_layer(path, smap.geometry, smap.labels.names)
+
+
+def _cmd_rooms(args: argparse.Namespace) -> int:
+    from semantic_nav.rooms import load_room_config
+    from semantic_nav.rooms.layer import room_layer_from_map
+
+    try:
+        smap = load_semantic_map(args.map)
+        layer = None if args.segment else _saved_rooms(args.map, smap)
+        source = 'saved with the map'
+        if layer is None:
+            layer = room_layer_from_map(smap, segmentation_config=load_room_config(
+                args.rooms_config))
+            source = 'segmented now, labelled from the cells'
+    except (ConfigError, MapFileError, FileNotFoundError, ValueError) as exc:
+        return _fail(exc)
+    print(f'{len(layer.rooms)} rooms, {len(layer.doors)} doors ({source})')
+    print(f'{"id":>4}  {"name":<22} {"label":<16} {"conf":>5}  {"from":<6} {"kind":<8} '
+          f'{"area m²":>8}  {"anchor (x, y)":>16}')
+    for r in layer.rooms:
+        conf = f'{100 * r.confidence:4.0f}%' if r.label else '    —'
+        print(f'{r.id:>4}  {r.name:<22} {r.label or "unlabelled":<16} {conf}  {r.source:<6} '
+              f'{r.kind:<8} {r.area_m2:8.1f}  {r.anchor[0]:7.2f}, {r.anchor[1]:7.2f}')
+    if args.png:
+        from semantic_nav.rooms.render import render_rooms_png
+
+        render_rooms_png(smap, layer, args.png)
         print(f'wrote {args.png}')
     return 0
 

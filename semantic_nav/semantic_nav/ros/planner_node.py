@@ -10,7 +10,10 @@ Subscribes
 
 * the semantic map: ``semantic_map/occupancy`` and ``semantic_map/layer/<class>``
   (``nav_msgs/OccupancyGrid``, latched) for every class of the configured label set, or loads
-  ``map_file`` once on configure;
+  ``map_file`` once on configure (with its room layer, ``NAME.rooms.yaml``, when it has one);
+* the room layer ``semantic_map/rooms`` (``semantic_nav_msgs/RoomArray``, latched), used while
+  its grid is the map's: goals by room name (``office_3``) and "the nearest kitchen" go to
+  rooms, and ``by_room`` profiles cost whole rooms (docs/planner.md);
 * ``goal_pose`` (``geometry_msgs/PoseStamped``, as RViz's "2D Goal Pose" sends) and
   ``semantic_goal`` (``std_msgs/String``: a place label — the nearest such place — or a region
   name such as ``office_2``);
@@ -65,6 +68,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
+from semantic_nav_msgs.msg import RoomArray
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -85,6 +89,7 @@ from semantic_nav.ros.conversions import (
     pose2d_from_msg,
     semantic_map_from_msgs,
 )
+from semantic_nav.ros.mapping_conversions import ROOMS_TOPIC, room_layer_from_msg
 from semantic_nav.ros.tf_io import TfListener
 from semantic_nav.semantic_map import MapLabels, SemanticMap
 from semantic_nav.transforms import TransformBuffer, TransformError
@@ -202,6 +207,7 @@ class SemanticPlannerNode(ManagedNode):
         self._layers: dict[str, OccupancyGrid] = {}
         self._occupancy: OccupancyGrid | None = None
         self._map_dirty = False
+        self._room_layer = None
         self._unsynced_since: float | None = None
         self._localized = False              # a map-frame pose came from a localizer
         self._published_masks: dict[str, tuple] = {}
@@ -242,7 +248,12 @@ class SemanticPlannerNode(ManagedNode):
                                               if self.params['force_profile'] else ''))
         if self.params['map_file']:
             try:
-                self._set_map(load_semantic_map(self.params['map_file']))
+                from semantic_nav.rooms.files import load_room_layer
+
+                smap = load_semantic_map(self.params['map_file'])
+                self._room_layer = load_room_layer(self.params['map_file'], smap.geometry,
+                                                   smap.labels.names)
+                self._set_map(smap)
             except (MapFileError, PlanningError) as exc:
                 self.get_logger().error(f'cannot use map_file: {exc}')
                 raise
@@ -256,6 +267,7 @@ class SemanticPlannerNode(ManagedNode):
                 self.create_subscription(OccupancyGrid, LAYER_TOPIC_PREFIX + name,
                                          lambda msg, n=name: self._on_layer(n, msg),
                                          LATCHED_QOS)
+            self.create_subscription(RoomArray, ROOMS_TOPIC, self._on_rooms, LATCHED_QOS)
             self.create_timer(0.2, self._rebuild_map, clock=wall)
         self.create_timer(self.params['schedule_period'], self._check_schedule, clock=wall)
         # last: nothing after them can fail, and ManagedNode does not track action servers
@@ -356,6 +368,18 @@ class SemanticPlannerNode(ManagedNode):
         self._layers[name] = msg
         self._map_dirty = True
 
+    def _on_rooms(self, msg: RoomArray) -> None:
+        try:
+            layer = room_layer_from_msg(msg)
+        except (MessageError, ValueError) as exc:
+            self.health.reject('rooms', str(exc))
+            return
+        self._room_layer = layer
+        self.health.ok('rooms')
+        if self.active and self.planner is not None \
+                and layer.geometry.same_grid(self.planner.map.geometry):
+            self._set_map(self.planner.map)   # the same map, now with its rooms
+
     def _rebuild_map(self) -> bool:
         """Rebuild the map once the occupancy and every layer carry the same stamp (the mapper
         publishes them together); only while active. True when a new map was set."""
@@ -393,9 +417,13 @@ class SemanticPlannerNode(ManagedNode):
         return True
 
     def _set_map(self, smap: SemanticMap) -> None:
+        rooms = self._room_layer
+        if rooms is not None and not rooms.geometry.same_grid(smap.geometry):
+            rooms = None                     # from another map (it grew): until the next one
         self.planner = SemanticPlanner(smap, self.config, smooth=self.params['smooth'],
                                        escape_start=self.params['escape_start'],
-                                       min_region_cells=self.params['min_region_cells'])
+                                       min_region_cells=self.params['min_region_cells'],
+                                       rooms=rooms)
         self.health.ok('map')
         if not self.active:
             return                           # published on activation
