@@ -1,7 +1,8 @@
 # Two commands from nothing: `make demo` and `make test`. Every target sets up what it needs.
 #
-#   make setup   create .venv (Python 3.11), install the three packages in editable mode and
+#   make setup   create .venv (Python 3.11), install the three packages in editable mode,
 #                build the ROS interface packages of interfaces/ into it (interfaces/build.py)
+#                and compile the numba kernels into their cache (python -m semantic_nav.warmup)
 #   make test    lint (ruff, 99 columns) and run the test suite -- what CI runs
 #   make demo    run the main job on the embedded default (see README.md)
 #   make bench   run every benchmark under bench/ and print one table
@@ -17,6 +18,9 @@ IFACE_STAMP := $(VENV)/.installed-interfaces
 IFACE_FILES := $(shell find interfaces -type f -not -path '*/__pycache__/*')
 PACKAGES := semantic_perception semantic_nav object_boost
 PKG_FILES := $(foreach p,$(PACKAGES),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
+WARM_STAMP := $(VENV)/.warm-kernels
+# the modules with numba kernels: an edit recompiles them at the next setup, not in a demo
+KERNEL_FILES := $(shell grep -rl --include='*.py' numba semantic_nav/semantic_nav object_boost/object_boost)
 
 .PHONY: setup test lint demo bench clean
 
@@ -43,7 +47,13 @@ $(IFACE_STAMP): requirements-interfaces.txt $(IFACE_FILES) $(STAMP)
 	$(PY) interfaces/build.py --prefix $(VENV)
 	@touch $(IFACE_STAMP)
 
-setup: $(STAMP) $(IFACE_STAMP)
+# numba compiles each kernel once into its on-disk cache (__pycache__): do it here, so that the
+# first demo, replay or plan after setup loads machine code instead of compiling for a minute
+$(WARM_STAMP): $(KERNEL_FILES) $(STAMP) $(IFACE_STAMP)
+	$(PY) -m semantic_nav.warmup
+	@touch $(WARM_STAMP)
+
+setup: $(STAMP) $(IFACE_STAMP) $(WARM_STAMP)
 
 lint: setup
 	$(VENV)/bin/ruff check .
