@@ -176,10 +176,11 @@ def benchmark_generated(bench: Bench, config: RoomConfig) -> None:
 
 
 def add_label_accuracy(bench: Bench) -> None:
-    """Hook for the room-label section (room-label accuracy and map-area accuracy on the room
-    layer, demo and generated floors; issue 15 item 4): the room-layer work adds its figures
-    to ``bench`` here. Until then this section reports nothing."""
-    print('room labels: not measured by this bench yet')
+    """The room-label section (room-label accuracy and map-area accuracy on the room layer,
+    demo and generated floors; issue 15 item 4): ``bench/rooms_labels.py``."""
+    from rooms_labels import add_label_accuracy as room_labels
+
+    room_labels(bench)
 
 
 def main() -> int:

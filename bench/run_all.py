@@ -15,7 +15,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from benchlib import Figure, format_table
 
 HERE = Path(__file__).parent
-NOT_BENCHMARKS = {'benchlib.py', 'run_all.py'}
+NOT_BENCHMARKS = {'benchlib.py', 'run_all.py',
+                  'rooms_labels.py'}   # a section of rooms.py
 
 
 def main(argv: list[str]) -> int:
