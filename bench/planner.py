@@ -172,7 +172,8 @@ def main() -> int:
         cached_s = fresh_process_first_plan(cache)
     bench.add('first plans, fresh process, no numba cache (import + compile)', compile_s, 's',
               note='once per installation: numba caches the machine code')
-    bench.add('first plans, fresh process, numba cache present (import + load)', cached_s, 's')
+    bench.add('first plans, fresh process, numba cache present (import + load)', cached_s, 's',
+              target='<= 1', note='make setup fills the cache (python -m semantic_nav.warmup)')
 
     smap, profile = random_map()
     inflation = load_cost_config().inflation
