@@ -13,6 +13,10 @@ segmentation:
                                # passage's half-width (alcoves, furniture gaps are not rooms)
   large_core_area: 4.0         # [m2] a part that keeps this much area at that erosion (a long
   large_width_ratio: 1.2       # corridor behind a door, a hall) needs only this ratio
+  max_opening_width: 2.2       # [m] openings in straight thin walls up to this wide are closed
+                               # along the wall's line before segmenting (0: off) ...
+  opening_jamb: 0.25           # [m] ... where a wall ends in line with the opening for this long
+  opening_max_wall: 0.3        # [m] ... and is at most this thick there
   min_room_area: 1.0           # [m2] smaller segments merge into their longest-border neighbour
   max_clutter_area: 1.0        # [m2] free-standing obstacles up to this size (furniture, pillars,
                                # laser speckle) are seen through: they never separate rooms

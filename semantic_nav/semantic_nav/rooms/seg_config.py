@@ -40,6 +40,13 @@ class RoomConfig:
     behind a door, a hall) needs only ``large_width_ratio`` ..."""
     large_width_ratio: float = 1.2
     """... times the passage's width to be a room of its own."""
+    max_opening_width: float = 2.2
+    """[m] openings in straight thin walls up to this wide are closed along the wall's line
+    before segmenting (0: off)."""
+    opening_jamb: float = 0.25
+    """[m] how far the wall must continue on both sides of such an opening ..."""
+    opening_max_wall: float = 0.3
+    """[m] ... and how thick it may be at the jambs."""
     min_room_area: float = 1.0
     """[m²] smaller segments are merged into the neighbour they share most border with;
     smaller isolated free areas join the nearest room within ``attach_distance`` or get 0."""
@@ -95,6 +102,9 @@ class RoomConfig:
             min_core_area=num('min_core_area', 0.0, 1e4),
             large_core_area=num('large_core_area', 0.0, 1e6),
             large_width_ratio=num('large_width_ratio', 1.0, 100.0),
+            max_opening_width=num('max_opening_width', 0.0, 100.0),
+            opening_jamb=num('opening_jamb', 0.0, 10.0),
+            opening_max_wall=num('opening_max_wall', 0.0, 10.0),
             min_room_area=num('min_room_area', 0.0, 1e4),
             max_clutter_area=num('max_clutter_area', 0.0, 1e4),
             clutter_max_length=num('clutter_max_length', 0.0, 100.0),

@@ -156,3 +156,73 @@ def _label_moments(labels: np.ndarray, n: int):
 def label_moments(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(n,) cell count, sum of rows and sum of columns per label of ``labels`` (2-D)."""
     return _label_moments(np.ascontiguousarray(labels), int(n))
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _jamb_kind(obstacle: np.ndarray, r: int, c: int, step: int, jamb: int,
+               max_wall: int) -> int:
+    """What ends a free run at obstacle cell (r, c) (the run lies on the -step side):
+    1 a wall's end in line with the run (obstacle goes on along the row for ``jamb`` cells and
+    is thin across), 2 a thin wall crossing the row, 0 anything else."""
+    h, w = obstacle.shape
+    along = 0
+    cc = c
+    while 0 <= cc < w and obstacle[r, cc] and along <= jamb:
+        along += 1
+        cc += step
+    up = 0
+    while r - up - 1 >= 0 and obstacle[r - up - 1, c] and up <= max_wall:
+        up += 1
+    down = 0
+    while r + down + 1 < h and obstacle[r + down + 1, c] and down <= max_wall:
+        down += 1
+    thin_across = up <= max_wall and down <= max_wall
+    if along >= jamb and thin_across:
+        return 1
+    if along <= max_wall and not thin_across:
+        return 2
+    return 0
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _row_openings(obstacle: np.ndarray, min_gap: int, max_gap: int, jamb: int,
+                  max_wall: int, out: np.ndarray) -> None:
+    h, w = obstacle.shape
+    for r in range(1, h - 1):
+        c = 0
+        while c < w:
+            if obstacle[r, c]:
+                c += 1
+                continue
+            c0 = c
+            while c < w and not obstacle[r, c]:
+                c += 1
+            c1 = c - 1                     # free run c0..c1
+            n = c1 - c0 + 1
+            if c0 == 0 or c1 == w - 1 or n < min_gap or n > max_gap:
+                continue
+            left = _jamb_kind(obstacle, r, c0 - 1, -1, jamb, max_wall)
+            right = _jamb_kind(obstacle, r, c1 + 1, 1, jamb, max_wall)
+            # a wall's end on at least one side, a wall's end or a crossing wall on the other
+            if left > 0 and right > 0 and (left == 1 or right == 1):
+                for cc in range(c0, c1 + 1):
+                    out[r, cc] = True
+
+
+def wall_openings(obstacle: np.ndarray, min_gap: int, max_gap: int, jamb: int,
+                  max_wall: int) -> np.ndarray:
+    """(H, W) bool free cells of openings in thin straight walls along rows and columns.
+
+    An opening is a run of ``min_gap``..``max_gap`` free cells along a row (column) between
+    the end of a straight wall in line with it (at least ``jamb`` obstacle cells continue the
+    row, at most ``max_wall`` cells thick across) and another such end or a wall crossing the
+    row (at most ``max_wall`` thick along it).
+    The runs of all rows (columns) of a wall's thickness are returned: closing them closes
+    the doorway along the wall's line.
+    """
+    obstacle = np.ascontiguousarray(obstacle, dtype=np.bool_)
+    out = np.zeros(obstacle.shape, np.bool_)
+    _row_openings(obstacle, min_gap, max_gap, jamb, max_wall, out)
+    out_t = np.zeros(obstacle.shape[::-1], np.bool_)
+    _row_openings(np.ascontiguousarray(obstacle.T), min_gap, max_gap, jamb, max_wall, out_t)
+    return out | out_t.T

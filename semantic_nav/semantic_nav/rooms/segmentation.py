@@ -38,6 +38,7 @@ from semantic_nav.rooms.seg_kernels import (
     label_max,
     label_moments,
     parents,
+    wall_openings,
 )
 
 KINDS = ('room', 'corridor', 'hall')
@@ -157,9 +158,23 @@ def _segment(free: np.ndarray, resolution: float,
     # small free-standing obstacles (furniture, chair legs, pillars, laser speckle) neither
     # separate rooms nor narrow them: the seeds and the flood see through them
     passable = free | clutter(free, resolution, config)
-    dist = _distance(passable)
+    if config.max_opening_width > 0:
+        # doorways in straight thin walls are closed along the wall's line, where a person
+        # draws the border; the cut cells are flooded from both sides afterwards
+        px = 1.0 / resolution
+        cut = wall_openings(~passable, 1, int(config.max_opening_width * px),
+                            max(1, int(round(config.opening_jamb * px))),
+                            max(1, int(round(config.opening_max_wall * px))))
+    else:
+        cut = np.zeros(free.shape, bool)
+    closed = passable & ~cut
+    dist = _distance(closed)
     seeds = _seeds(dist, resolution, config)
-    labels = _grow(passable, dist, seeds)
+    labels = _grow(closed, dist, seeds)
+    if cut.any():
+        level = np.round(_distance(passable) * LEVELS_PER_CELL).astype(np.int32)
+        level[~passable] = -1
+        labels = flood(level, labels)
     labels[~free] = 0
     return _absorb_small(labels, free, resolution, config), dist
 
