@@ -260,11 +260,23 @@ class LikelihoodGrid:
                     ) -> tuple[np.ndarray, np.ndarray]:
         """(rows (T, N), cols (T, N)) int64: the cell of each query point (N, 2) at each
         rotation, translated to (cx, cy) [m]."""
-        c, s = np.cos(thetas)[:, None], np.sin(thetas)[:, None]
-        qx, qy = query[None, :, 0], query[None, :, 1]
-        cols = np.floor((cx + c * qx - s * qy - self.x0) / self.resolution).astype(np.int64)
-        rows = np.floor((cy + s * qx + c * qy - self.y0) / self.resolution).astype(np.int64)
+        query = np.ascontiguousarray(query, dtype=np.float64)
+        n_t, n = len(thetas), len(query)
+        rows, cols = np.empty((n_t, n), np.int64), np.empty((n_t, n), np.int64)
+        _query_cells(query, float(cx), float(cy), np.asarray(thetas, np.float64), self.x0,
+                     self.y0, self.resolution, rows, cols)
         return rows, cols
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _query_cells(query, cx, cy, thetas, x0, y0, res, rows, cols):
+    for t in range(thetas.shape[0]):
+        c = math.cos(thetas[t])
+        s = math.sin(thetas[t])
+        for p in range(query.shape[0]):
+            qx, qy = query[p, 0], query[p, 1]
+            cols[t, p] = int(math.floor((cx + c * qx - s * qy - x0) / res))
+            rows[t, p] = int(math.floor((cy + s * qx + c * qy - y0) / res))
 
 
 _STENCILS: dict[int, np.ndarray] = {}

@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from semantic_nav.mapping.correlative import KERNEL_RADIUS, LikelihoodGrid, search
@@ -136,6 +137,34 @@ def _grid_cells(reference: ReferenceCloud, resolution: float) -> float:
     return (span[0] / resolution + pad) * (span[1] / resolution + pad)
 
 
+@njit(cache=True, nogil=True, boundscheck=False)
+def _normal_equations(moved, dist, idx, points, normals, planarity, px, py, huber):
+    """(Hessian (3, 3), gradient (3,), correspondences) of the Huber- and planarity-weighted
+    point-to-line residuals n·(p - r) of the moved query points (N, 2) whose neighbour
+    ``idx`` lies within the query's distance bound (finite ``dist``); pose (px, py)."""
+    hessian = np.zeros((3, 3))
+    gradient = np.zeros(3)
+    count = 0
+    jac = np.empty(3)
+    for k in range(moved.shape[0]):
+        if not math.isfinite(dist[k]):
+            continue
+        count += 1
+        q = idx[k]
+        nx, ny = normals[q, 0], normals[q, 1]
+        x, y = moved[k, 0], moved[k, 1]
+        residual = nx * (x - points[q, 0]) + ny * (y - points[q, 1])
+        jac[0], jac[1] = nx, ny
+        jac[2] = nx * -(y - py) + ny * (x - px)
+        a = abs(residual)
+        weight = (1.0 if a <= huber else huber / max(a, 1e-12)) * planarity[q]
+        for i in range(3):
+            gradient[i] += weight * jac[i] * residual
+            for j in range(3):
+                hessian[i, j] += weight * jac[i] * jac[j]
+    return hessian, gradient, count
+
+
 def icp(query: np.ndarray, reference: ReferenceCloud, initial: np.ndarray, iterations: int,
         max_distance: float, huber: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     """Point-to-line ICP from ``initial``; returns (pose, translation Hessian (2, 2))."""
@@ -144,21 +173,12 @@ def icp(query: np.ndarray, reference: ReferenceCloud, initial: np.ndarray, itera
     for _ in range(iterations):
         moved = transform(query, pose)
         dist, idx = reference.tree.query(moved, distance_upper_bound=max_distance)
-        ok = np.isfinite(dist)
-        if np.count_nonzero(ok) < 3:
+        h, gradient, count = _normal_equations(moved, dist, idx, reference.points,
+                                               reference.normals, reference.planarity,
+                                               float(pose[0]), float(pose[1]), huber)
+        if count < 3:
             break
-        normals = reference.normals[idx[ok]]
-        weight_planar = reference.planarity[idx[ok]]
-        p = moved[ok]
-        r = reference.points[idx[ok]]
-        residual = np.einsum('ni,ni->n', normals, p - r)
-        arm = p - pose[:2]
-        jac = np.column_stack((normals[:, 0], normals[:, 1],
-                               normals[:, 0] * -arm[:, 1] + normals[:, 1] * arm[:, 0]))
-        absr = np.abs(residual)
-        weight = np.where(absr <= huber, 1.0, huber / np.maximum(absr, 1e-12)) * weight_planar
-        hessian = (jac * weight[:, None]).T @ jac
-        gradient = (jac * weight[:, None]).T @ residual
+        hessian = h
         try:
             step = -np.linalg.solve(hessian + 1e-9 * np.eye(3), gradient)
         except np.linalg.LinAlgError:

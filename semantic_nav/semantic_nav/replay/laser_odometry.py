@@ -1,10 +1,14 @@
 """Odometry from the laser alone, for recordings without an odometry topic.
 
 Each scan is matched (the mapper's correlative search + point-to-line ICP, with its gates)
-against the last few scans, assembled in the odometry frame, starting from a constant-velocity
-guess. A rejected match keeps the guess, so the estimate degrades gracefully through
-featureless stretches; the count of rejected matches is reported. The poses then drive the
-mapper exactly like wheel odometry (its own scan matching and loop closures still run on top).
+against a local map of the last few *inserted* scans, kept in the odometry frame, starting
+from a constant-velocity guess. A scan is inserted (and the local map, with its likelihood
+grid and k-d tree, rebuilt) only when the robot moved ``insert_distance`` or turned
+``insert_angle`` since the last inserted one, so a fast laser on a slow robot matches many
+scans against one kept target. A rejected match keeps the guess, so the estimate degrades
+gracefully through featureless stretches; the count of rejected matches is reported. The
+poses then drive the mapper exactly like wheel odometry (its own scan matching and loop
+closures still run on top).
 """
 
 from __future__ import annotations
@@ -40,10 +44,15 @@ class LaserOdometry:
 
     def __init__(self, config: MappingConfig, history: int = 5,
                  window: tuple[float, float, float] = (0.5, 0.5, 0.35),
-                 max_range: float = 15.0):
+                 max_range: float = 15.0, insert_distance: float = 0.1,
+                 insert_angle: float = np.radians(3.0)):
         self.config = config
         self.history = history
         self.window = window
+        self.insert_distance = insert_distance
+        """[m] travel after which a scan joins the local map ..."""
+        self.insert_angle = insert_angle
+        """[rad] ... or turn."""
         self.max_range = max_range
         """Returns farther than this [m] are not matched: near structure constrains the motion
         best, and the matcher's likelihood field grows with the square of the extent."""
@@ -51,6 +60,7 @@ class LaserOdometry:
         self.gates = MatchGates(sm.min_points, sm.inlier_distance, sm.min_inlier_fraction,
                                 sm.max_rmse, sm.degeneracy_ratio)
         self._clouds: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=history)
+        self._reference: ReferenceCloud | None = None   # the clouds in the odometry frame
         self._pose = np.zeros(3)
         self._velocity = np.zeros(3)          # per scan, in the previous scan's frame
         self._last_stamp: int | None = None
@@ -66,6 +76,11 @@ class LaserOdometry:
             points = points[np.linspace(0, len(points) - 1, sm.max_points).astype(int)]
         return points
 
+    def _moved_from(self, pose: np.ndarray) -> bool:
+        step = _between(pose, self._pose)
+        return bool(np.hypot(step[0], step[1]) >= self.insert_distance
+                    or abs(step[2]) >= self.insert_angle)
+
     def add_scan(self, scan: LaserScan2D) -> tuple[int, Pose2D] | None:
         """(stamp_ns, pose of the base in the odometry frame) after this scan; None for a scan
         not newer than the last one (it must not move the estimate)."""
@@ -77,15 +92,14 @@ class LaserOdometry:
         points = self._points(scan)
         previous = self._pose.copy()
         guess = _compose(self._pose, self._velocity)
-        if self._clouds and len(points) >= self.gates.min_points:
-            local = np.vstack([transform(p, _between(guess, pose)) for pose, p in self._clouds])
+        if self._reference is not None and len(points) >= self.gates.min_points:
             sm = self.config.scan_matching
             # a coarse correlative grid (0.1 m) is enough: ICP refines the pose
-            result = match(points, ReferenceCloud(local, sm.point_spacing), np.zeros(3),
-                           self.window, 0.1, 0.5 * np.pi / 180.0,
-                           sm.icp_iterations, sm.icp_max_distance, self.gates)
+            result = match(points, self._reference, guess, self.window, 0.1,
+                           0.5 * np.pi / 180.0, sm.icp_iterations, sm.icp_max_distance,
+                           self.gates)
             if result.accepted:
-                self._pose = _compose(guess, result.pose)
+                self._pose = result.pose
                 self.stats.matched += 1
             else:
                 self._pose = guess
@@ -95,7 +109,11 @@ class LaserOdometry:
             if self._clouds:
                 self.stats.too_few_points += 1
         self._velocity = _between(previous, self._pose)
-        self._clouds.append((self._pose.copy(), points))
+        if not self._clouds or self._moved_from(self._clouds[-1][0]):
+            self._clouds.append((self._pose.copy(), points))
+            self._reference = ReferenceCloud(
+                np.vstack([transform(p, pose) for pose, p in self._clouds]),
+                self.config.scan_matching.point_spacing)
         return scan.stamp_ns, Pose2D(*self._pose)
 
 
