@@ -1,10 +1,11 @@
 """PNG of the room layer: rooms in their label's colour, names with confidence, doors.
 
-Free cells of a labelled room take the colour of its class, of an unlabelled room a light
-grey; free cells outside every room the map's unknown colour; occupied cells black, never
-observed space white. Thin white lines separate rooms, doors are drawn as red cut lines and
-each room is named at its anchor (``office_3 88 %``). Written atomically with matplotlib's Agg
-backend (no display, no pyplot state).
+Free cells of a labelled room take the colour of its class, of an unlabelled room one of a few
+light tints (by room id, so neighbours differ; maps without place posteriors, such as the
+CARMEN logs', have only unlabelled rooms); free cells outside every room the map's unknown
+colour; occupied cells black, never observed space white. Thin white lines separate rooms,
+doors are drawn as red cut lines and each room is named at its anchor (``office_3 88 %``).
+Written atomically with matplotlib's Agg backend (no display, no pyplot state).
 """
 
 from __future__ import annotations
@@ -19,6 +20,9 @@ from semantic_nav.semantic_map import OCCUPANCY_FREE, OCCUPANCY_OCCUPIED, Semant
 from semantic_perception.common.atomic import atomic_write_bytes
 
 _UNLABELLED_ROOM = (215, 215, 215)
+#: Light tints of unlabelled rooms, by room id (never class colours: all pale).
+_TINTS = np.array([(222, 222, 222), (204, 222, 240), (240, 222, 204), (214, 238, 214),
+                   (236, 214, 236), (238, 238, 200), (206, 232, 232)], np.uint8)
 
 
 def room_image(smap: SemanticMap, layer: RoomLayer) -> np.ndarray:
@@ -27,7 +31,8 @@ def room_image(smap: SemanticMap, layer: RoomLayer) -> np.ndarray:
     img = np.full((*smap.geometry.shape, 3), 255, np.uint8)
     img[occ == OCCUPANCY_FREE] = smap.labels.unknown_colour
     ids = layer.room_ids
-    img[ids > 0] = _UNLABELLED_ROOM
+    inside = ids > 0
+    img[inside] = _TINTS[ids[inside] % len(_TINTS)]
     classes = layer.class_grid()
     labelled = classes >= 0
     if len(smap.labels):
@@ -71,8 +76,9 @@ def render_rooms_png(smap: SemanticMap, layer: RoomLayer, path: str | os.PathLik
     used = sorted({layer.class_names.index(r.label) for r in layer.rooms if r.label})
     handles = [Patch(facecolor=np.asarray(smap.labels.colours[k]) / 255.0, edgecolor='black',
                      label=smap.labels.display_names[k]) for k in used]
-    handles.append(Patch(facecolor=np.asarray(_UNLABELLED_ROOM) / 255.0, edgecolor='black',
-                         label='unlabelled room'))
+    if any(r.label is None for r in layer.rooms):
+        handles.append(Patch(facecolor=np.asarray(_UNLABELLED_ROOM) / 255.0,
+                             edgecolor='black', label='unlabelled room (light tints)'))
     handles.append(Line2D([], [], color='#d62728', lw=1.6, label='door'))
     fig.legend(handles=handles, loc='lower center', ncol=min(len(handles), 5), fontsize=8,
                frameon=False)
