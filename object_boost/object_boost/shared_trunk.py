@@ -264,10 +264,13 @@ class SharedTrunk:
                 grid = sampling_grid(windows[members], (hw[1] / width, hw[0] / height),
                                      (fh, fw), spec.size, net.first_centre)
                 grid = grid.to(device=conv5.device, dtype=conv5.dtype)
-                feat = conv5.expand(len(members), -1, -1, -1)
-                sampled = F.grid_sample(feat, grid, mode='bilinear', padding_mode='zeros',
-                                        align_corners=True)
-                p5 = net.pool(sampled)
+                # all boxes' grids stacked into one (1, M*13, 13, 2) grid over the single
+                # map: no M-fold copy of the map (expand() made grid_sample copy it)
+                stacked_grid = grid.reshape(1, len(members) * GRID, GRID, 2)
+                sampled = F.grid_sample(conv5, stacked_grid, mode='bilinear',
+                                        padding_mode='zeros', align_corners=True)
+                sampled = sampled.reshape(conv5.shape[1], len(members), GRID, GRID)
+                p5 = net.pool(sampled.permute(1, 0, 2, 3))
                 for j, m in enumerate(members):
                     pooled[m] = p5[j]
             stacked = torch.stack(pooled)
