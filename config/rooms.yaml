@@ -17,6 +17,10 @@ segmentation:
                                # along the wall's line before segmenting (0: off) ...
   opening_jamb: 0.25           # [m] ... where a wall ends in line with the opening for this long
   opening_max_wall: 0.3        # [m] ... and is at most this thick there
+  hall_split_width: 3.0        # [m] a corridor narrower than this opening without a door onto a
+                               # part of its segment this wide and of hall_min_area (a hall) is
+                               # split off it (0: off) ...
+  min_corridor_area: 5.0       # [m2] ... if elongated (corridor_min_elongation) and this large
   min_room_area: 1.0           # [m2] smaller segments merge into their longest-border neighbour
   max_clutter_area: 1.0        # [m2] free-standing obstacles up to this size (furniture, pillars,
                                # laser speckle) are seen through: they never separate rooms

@@ -77,6 +77,35 @@ def test_a_wide_opening_is_not_a_door():
     assert len(seg.rooms) == 1 and seg.doors == ()
 
 
+def test_an_opening_in_a_straight_wall_is_closed_along_the_wall():
+    # a 4 m x 4 m room whose south wall (one row of cells) has a 1.8 m gap onto a 2 m wide
+    # corridor: wider than any door, but the wall's two ends lie in line
+    free = np.zeros((160, 300), bool)
+    free[5:45, 5:295] = True                   # corridor, rows 5..44
+    free[46:126, 100:180] = True               # room above it; wall at row 45
+    free[45, 122:158] = True                   # the opening, 36 cells = 1.8 m
+    seg = segment_rooms(free, RES)
+    assert len(seg.rooms) == 2
+    door = seg.doors[0]
+    assert door.width_m == pytest.approx(1.8, abs=0.15)
+    assert np.all(np.abs(door.cells[:, 0] - 45) <= 1)   # the cut runs along the wall line
+    off = segment_rooms(free, RES, RoomConfig(max_opening_width=0.0))
+    assert len(off.rooms) == 1                 # without the closing rule: one room
+
+
+def test_a_corridor_is_split_off_a_hall_it_opens_onto():
+    free = np.zeros((240, 500), bool)
+    free[5:235, 5:205] = True                  # hall: 10 m x 11.5 m
+    free[100:140, 205:495] = True              # corridor: 2 m x 14.5 m, no door
+    seg = segment_rooms(free, RES)
+    kinds = sorted(r.kind for r in seg.rooms)
+    assert kinds == ['corridor', 'hall']
+    hall = next(r for r in seg.rooms if r.kind == 'hall')
+    assert hall.area_m2 == pytest.approx(115.0, rel=0.05)
+    off = segment_rooms(free, RES, RoomConfig(hall_split_width=0.0))
+    assert len(off.rooms) == 1
+
+
 def test_corridor_is_kept_whole_and_called_a_corridor():
     floor = random_floor(1)
     seg = segment_rooms(floor.free, floor.resolution)

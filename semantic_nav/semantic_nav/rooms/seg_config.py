@@ -47,6 +47,11 @@ class RoomConfig:
     """[m] how far the wall must continue on both sides of such an opening ..."""
     opening_max_wall: float = 0.3
     """[m] ... and how thick it may be at the jambs."""
+    hall_split_width: float = 3.0
+    """[m] a corridor narrower than this that opens without a door onto a part of its segment
+    at least this wide and of ``hall_min_area`` (a hall) is split off it (0: off) ..."""
+    min_corridor_area: float = 5.0
+    """[m²] ... if it is elongated (``corridor_min_elongation``) and this large."""
     min_room_area: float = 1.0
     """[m²] smaller segments are merged into the neighbour they share most border with;
     smaller isolated free areas join the nearest room within ``attach_distance`` or get 0."""
@@ -105,6 +110,8 @@ class RoomConfig:
             max_opening_width=num('max_opening_width', 0.0, 100.0),
             opening_jamb=num('opening_jamb', 0.0, 10.0),
             opening_max_wall=num('opening_max_wall', 0.0, 10.0),
+            hall_split_width=num('hall_split_width', 0.0, 1e3),
+            min_corridor_area=num('min_corridor_area', 0.0, 1e6),
             min_room_area=num('min_room_area', 0.0, 1e4),
             max_clutter_area=num('max_clutter_area', 0.0, 1e4),
             clutter_max_length=num('clutter_max_length', 0.0, 100.0),

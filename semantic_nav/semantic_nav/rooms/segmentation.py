@@ -175,8 +175,51 @@ def _segment(free: np.ndarray, resolution: float,
         level = np.round(_distance(passable) * LEVELS_PER_CELL).astype(np.int32)
         level[~passable] = -1
         labels = flood(level, labels)
+    if config.hall_split_width > 0:
+        labels = _split_halls(labels, dist, resolution, config)
     labels[~free] = 0
     return _absorb_small(labels, free, resolution, config), dist
+
+
+def _split_halls(labels: np.ndarray, dist: np.ndarray, resolution: float,
+                 config: RoomConfig) -> np.ndarray:
+    """Split corridors off the halls they open onto without a door (documented rule: where
+    a segment holds both a part at least ``hall_split_width`` wide of ``hall_min_area`` or
+    more and a corridor narrower than that, elongated and of at least ``min_corridor_area``,
+    the corridor is its own room)."""
+    rho = config.hall_split_width / 2.0 / resolution
+    wide = dist >= rho
+    if rho < 1 or not wide.any():
+        return labels
+    # the union of all discs of radius rho in the free space (a morphological opening): the
+    # wide parts; what is left are corridors, narrow rooms and the corners of wide rooms
+    near_wide = _distance(~wide)
+    hall = (near_wide < rho) & (labels > 0)
+    rest = (labels > 0) & ~hall
+    n, comp, _ = _components(rest)
+    if n <= 1:
+        return labels
+    n_lab = int(labels.max()) + 1
+    key = comp.astype(np.int64) * n_lab + labels
+    key[~rest] = 0
+    counts = np.bincount(key.ravel())
+    hall_area = np.bincount(labels[hall], minlength=n_lab) * resolution ** 2
+    peak = label_max(dist, key, len(counts))
+    min_px = config.min_corridor_area / resolution ** 2
+    out = labels.copy()
+    next_label = n_lab
+    for k in np.flatnonzero(counts >= max(min_px, 1)):
+        if k == 0:
+            continue
+        seg = int(k % n_lab)
+        width = 2.0 * peak[k]
+        if seg == 0 or hall_area[seg] < config.hall_min_area:
+            continue
+        if counts[k] / max(width * width, 1.0) < config.corridor_min_elongation:
+            continue
+        out[key == k] = next_label
+        next_label += 1
+    return out
 
 
 # -- distance transform and seeds -----------------------------------------------------------
