@@ -45,44 +45,36 @@ import time
 import traceback
 from collections import Counter, deque
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from semantic_nav.geometry import Pose2D, interpolate_pose, wrap_angle
 from semantic_nav.mapping.config import MappingConfig
-from semantic_nav.mapping.graph_files import between, compose
+from semantic_nav.mapping.graph_files import compose
 from semantic_nav.mapping.grid import LayeredGrid, evidence_vector
-from semantic_nav.mapping.pose_graph import (
-    GraphCheckpoint,
-    PoseGraph,
-    propagate_covariance,
-    rotate_covariance,
-    sigmas_information,
-)
+from semantic_nav.mapping.keyframes import Keyframe, is_keyframe, keyframe_points, odometry_sigma
+from semantic_nav.mapping.loop_search import LoopClosureSearch, LoopHypothesis
+from semantic_nav.mapping.pose_graph import GraphCheckpoint, PoseGraph, sigmas_information
+from semantic_nav.mapping.posterior_timing import PosteriorTiming, ScanRecord
 from semantic_nav.mapping.raycast import (
     box_tiles,
     event_footprints,
     mark_tile_ranges,
     ranges_touch,
 )
-from semantic_nav.mapping.scan import LaserScan2D, beam_lengths, hit_points, sensor_angles
-from semantic_nav.mapping.scan_matching import (
-    MatchGates,
-    MatchResult,
-    ReferenceCloud,
-    free_space_violation,
-    match,
-    submap_points,
-    thin_points,
-    transform,
-)
+from semantic_nav.mapping.robot_pose import RobotPose, RobotPoseEstimator
+from semantic_nav.mapping.scan import LaserScan2D, beam_lengths, sensor_angles
+from semantic_nav.mapping.scan_matching import MatchResult
 from semantic_nav.mapping.sequence import StampSequence
+from semantic_nav.mapping.sequential import sequential_match
 from semantic_nav.mapping.store import Column, ObservationStore, beam_box
 from semantic_nav.semantic_map import MapLabels, SemanticMap
 from semantic_perception.common.labels import LabelSet
 from semantic_perception.common.posterior import PlacePosterior, PosteriorError
+
+__all__ = ['InputRejected', 'LoopClosureEvent', 'MapperStats', 'RobotPose', 'SemanticMapper']
 
 NS = 1_000_000_000
 
@@ -94,75 +86,6 @@ class InputRejected(ValueError):
         self.kind = kind
         self.problem = problem
         super().__init__(f'{kind}: {problem}')
-
-
-@dataclass
-class _ScanRecord:
-    """A processed scan, kept for a while for posterior association."""
-
-    stamp_ns: int
-    keyframe: int
-    rel: np.ndarray
-    """Sensor pose in the keyframe frame (3,)."""
-    odom_sensor: Pose2D
-    """Sensor pose in the odometry frame (for movement gating)."""
-    angle0: float
-    increment: float
-    lengths: np.ndarray
-    store_index: int | None = None
-
-
-@dataclass
-class _Keyframe:
-    stamp_ns: int
-    odom: Pose2D
-    points: np.ndarray
-    """(N, 2) thinned returns of the keyframe scan in the base frame (at most
-    ``scan_matching.max_points``: 9.6 kB)."""
-    travel: float
-    """Odometry path length from the start [m]."""
-
-
-@dataclass
-class _LoopHypothesis:
-    """A loop-closure match waiting for (or having) confirmation."""
-
-    keyframe: int
-    other: int
-    result: MatchResult
-    information: np.ndarray
-    guess: np.ndarray
-    added: bool = False
-
-    def corrected(self, poses: np.ndarray) -> np.ndarray:
-        """Where this match puts ``keyframe`` in the map frame: x_other ⊕ z."""
-        return compose(poses[self.other], self.result.pose)
-
-    def agrees(self, other: _LoopHypothesis, poses: np.ndarray, distance: float,
-               angle: float) -> bool:
-        """Do both matches imply the same correction of the current estimate? Compared at
-        ``other``'s keyframe: this correction carried there by the estimate between them."""
-        if other.keyframe == self.keyframe:
-            return False  # a second view of the same scan is not independent evidence
-        here = compose(self.corrected(poses), between(poses[self.keyframe],
-                                                      poses[other.keyframe]))
-        there = other.corrected(poses)
-        return (math.hypot(here[0] - there[0], here[1] - there[1]) <= distance
-                and abs(wrap_angle(here[2] - there[2])) <= angle)
-
-
-@dataclass(frozen=True)
-class RobotPose:
-    """The robot's base pose in the map frame (see :meth:`SemanticMapper.robot_pose`)."""
-
-    stamp_ns: int
-    """Stamp of the newest odometry message it was computed from."""
-    pose: Pose2D
-    covariance: np.ndarray
-    """(3, 3) over x [m], y [m], yaw [rad] with x, y along the map axes: the latest keyframe's
-    iSAM2 marginal carried through the odometry since it (NaN if iSAM2 could not give it)."""
-    map_from_odom: Pose2D
-    """The correction map ← odom it used (what ``map -> odom`` would be in tf)."""
 
 
 @dataclass
@@ -199,7 +122,7 @@ class _Checkpoint:
     keyframes: int
     scans: int
     loop_closures: int
-    hypotheses: list[tuple[_LoopHypothesis, bool]]
+    loops: tuple
     rendered: np.ndarray
     grid_version: int
     scalars: dict
@@ -207,8 +130,8 @@ class _Checkpoint:
 
 #: Attributes a rollback restores as they were (references: they are replaced, never mutated).
 _ROLLBACK_SCALARS = ('_last_integrated', '_last_semantic', '_rerender_pending',
-                     '_last_loop_keyframe', '_latest_pose', '_newest_beams', '_travel',
-                     '_last_travel_pose', '_stamp_ns')
+                     '_latest_pose', '_newest_beams', '_travel', '_last_travel_pose',
+                     '_stamp_ns')
 
 #: Largest stamp [ns] accepted (int64, year 2262).
 MAX_STAMP_NS = 2**63 - 1
@@ -255,7 +178,7 @@ class SemanticMapper:
         self.grid = LayeredGrid(cfg, self.labels)
         self.store = ObservationStore(len(self.labels))
         self.graph = PoseGraph(cfg.pose_graph, warn=self._warn)
-        self._keyframes: list[_Keyframe] = []
+        self._keyframes: list[Keyframe] = []
         self._rendered = np.zeros((0, 3))
         self._rerender_pending = False
         self._map_from_odom_start = map_from_odom
@@ -264,18 +187,16 @@ class SemanticMapper:
         self._odom_poses: list[Pose2D] = []
         self._odom_correction = Pose2D()
         self._pending_scans: deque[LaserScan2D] = deque()
-        self._pending_posteriors: list[PlacePosterior] = []
+        self._timing = PosteriorTiming(cfg)
         self._pending_poses: deque[tuple[int, Pose2D, np.ndarray | None]] = deque()
-        self._recent: deque[_ScanRecord] = deque()
         self._last_scan_stamp = -1
         self._last_integrated: Pose2D | None = None
         self._last_semantic: Pose2D | None = None
-        self._last_loop_keyframe = -10**9
-        self._hypotheses: list[_LoopHypothesis] = []
+        self._loops = LoopClosureSearch(cfg, self.stats, self._log)
         self._prior_keyframes: set[int] = set()
         self._jump_deltas: deque[np.ndarray] = deque(maxlen=3)
         self._latest_pose: tuple | None = None
-        self._marginal_cache: tuple[int, int, np.ndarray] | None = None
+        self._robot_pose = RobotPoseEstimator(cfg, self._warn)
         self._newest_beams: tuple[np.ndarray, np.ndarray] = (np.zeros(0), np.zeros(0))
         self._travel = 0.0
         self._last_travel_pose: Pose2D | None = None
@@ -434,7 +355,7 @@ class SemanticMapper:
         if self._odom_poses:
             self._restart_anchor = self._odom_poses[-1]
         self._odom_stamps, self._odom_poses = [], []
-        self._recent.clear()
+        self._timing.recent.clear()
         self._last_scan_stamp = -1
         held_scans = self._scan_sequence.take_held()   # refused as stale: the new segment's
         self._scan_sequence.reset()
@@ -468,7 +389,7 @@ class SemanticMapper:
             # back before scans already processed: those are done with (the posterior
             # association needs the processed scans in stamp order)
             self._resolve_posteriors(final=True)
-            self._recent.clear()
+            self._timing.recent.clear()
             self._last_scan_stamp = -1
         self._scan_sequence.reset()
         for stamp_ns, scan in run:
@@ -605,7 +526,7 @@ class SemanticMapper:
     def _checkpoint(self) -> _Checkpoint:
         return _Checkpoint(self.graph.checkpoint(), self.store.sizes(), len(self._keyframes),
                            self._scan_stamps.size, len(self.loop_closures),
-                           [(h, h.added) for h in self._hypotheses], self._rendered,
+                           self._loops.checkpoint(), self._rendered,
                            self.grid.version,
                            {name: getattr(self, name) for name in _ROLLBACK_SCALARS}
                            | {'_jump_deltas': deque(self._jump_deltas, maxlen=3)})
@@ -640,16 +561,14 @@ class SemanticMapper:
         for column in (self._scan_stamps, self._scan_kf, self._scan_rel):
             column.truncate(cp.scans)
         del self.loop_closures[cp.loop_closures:]
-        self._hypotheses = [h for h, _ in cp.hypotheses]
-        for h, added in cp.hypotheses:
-            h.added = added
+        self._loops.restore(cp.loops)
         for name, value in cp.scalars.items():
             setattr(self, name, value)
         stored = cp.store['scan_kf']
-        for record in self._recent:
+        for record in self._timing.recent:
             if record.store_index is not None and record.store_index >= stored:
                 record.store_index = None
-        self._marginal_cache = None
+        self._robot_pose.forget()
         self._rendered = cp.rendered
         done = []
         if graph_changed:
@@ -720,7 +639,7 @@ class SemanticMapper:
         sensor_rel = base_rel.compose(mount)
         odom_sensor = odom.compose(mount)
         a0, inc = sensor_angles(scan, cfg.laser)
-        record = _ScanRecord(scan.stamp_ns, kf, _odom_pose(sensor_rel), odom_sensor, a0, inc,
+        record = ScanRecord(scan.stamp_ns, kf, _odom_pose(sensor_rel), odom_sensor, a0, inc,
                              lengths)
         self._scan_stamps.append(scan.stamp_ns)
         self._scan_kf.append(kf)
@@ -733,10 +652,7 @@ class SemanticMapper:
             self._apply_live(event)
             self._last_integrated = odom_sensor
             self.stats.accepted['scan_integrated'] += 1
-        self._recent.append(record)
-        horizon = scan.stamp_ns - int(cfg.association.history * NS)
-        while self._recent and self._recent[0].stamp_ns < horizon:
-            self._recent.popleft()
+        self._timing.add_scan(record)
 
     def _update_travel(self, odom: Pose2D) -> None:
         if self._last_travel_pose is not None:
@@ -750,7 +666,7 @@ class SemanticMapper:
         step = last.between(now)
         return math.hypot(step.x, step.y) >= travel or abs(step.theta) >= rotation
 
-    def _store_scan(self, record: _ScanRecord) -> int:
+    def _store_scan(self, record: ScanRecord) -> int:
         if record.store_index is None:
             record.store_index = self.store.add_scan(record.keyframe, record.rel, record.angle0,
                                                      record.increment, record.lengths)
@@ -764,23 +680,12 @@ class SemanticMapper:
         self.grid.apply(self.store, np.array([event]), self._rendered)
 
     # -- keyframes and the pose graph --------------------------------------------------------
-    def _keyframe_points(self, scan: LaserScan2D, lengths: np.ndarray) -> np.ndarray:
-        sm = self.config.scan_matching
-        pts = thin_points(hit_points(scan, lengths, self.config.laser), sm.point_spacing)
-        if len(pts) > sm.max_points:
-            pts = pts[np.linspace(0, len(pts) - 1, sm.max_points).astype(np.int64)]
-        return pts
-
     def _maybe_keyframe(self, scan: LaserScan2D, odom: Pose2D, lengths: np.ndarray) -> bool:
         cfg = self.config
-        if self._keyframes:
-            last = self._keyframes[-1]
-            step = last.odom.between(odom)
-            if math.hypot(step.x, step.y) < cfg.keyframes.distance and \
-                    abs(step.theta) < cfg.keyframes.angle:
-                return False
-        points = self._keyframe_points(scan, lengths)
-        keyframe = _Keyframe(scan.stamp_ns, odom, points, self._travel)
+        if not is_keyframe(self._keyframes[-1] if self._keyframes else None, odom, cfg):
+            return False
+        keyframe = Keyframe(scan.stamp_ns, odom, keyframe_points(scan, lengths, cfg),
+                            self._travel)
         # the newest keyframe's beams, for the free-space check of its loop closures
         a0, inc = sensor_angles(scan, cfg.laser)
         angles = a0 + inc * np.arange(scan.size)
@@ -803,7 +708,8 @@ class SemanticMapper:
         estimate = self.graph.estimate()
         initial = compose(estimate[prev], _odom_pose(delta))
         key = self.graph.add_pose(initial)
-        self.graph.add_between(prev, key, delta, sigmas_information(self._odometry_sigma(delta)),
+        self.graph.add_between(prev, key, delta,
+                               sigmas_information(odometry_sigma(delta, self.config)),
                                'odometry')
         self._keyframes.append(keyframe)
         if cfg.scan_matching.enabled:
@@ -812,147 +718,26 @@ class SemanticMapper:
         self._optimise(loop=False)
         # loop closures are searched on the updated estimate, with the new keyframe solved,
         # so their consistency can be checked against the graph's own uncertainty
-        if cfg.loop_closure.enabled and self._search_loops(key, self.graph.estimate()):
-            self._optimise(loop=True)
+        if cfg.loop_closure.enabled:
+            confirmed = self._loops.search(key, self.graph.estimate(), self._keyframes,
+                                           self.graph, self._newest_beams)
+            for hypothesis in confirmed:
+                self._add_loop(hypothesis)
+            if confirmed:
+                self._optimise(loop=True)
         return True
 
-    def _odometry_sigma(self, delta: Pose2D) -> np.ndarray:
-        """(3,) standard deviations [m, m, rad] of an odometry step ``delta`` (config model)."""
-        pg = self.config.pose_graph
-        dist, turn = math.hypot(delta.x, delta.y), abs(delta.theta)
-        return (np.asarray(pg.odometry_sigma) + dist * np.asarray(pg.odometry_sigma_per_metre)
-                + turn * np.asarray(pg.odometry_sigma_per_radian))
-
-    def _gates(self, loop: bool) -> MatchGates:
-        sm, lc = self.config.scan_matching, self.config.loop_closure
-        return MatchGates(sm.min_points, sm.inlier_distance,
-                          lc.min_inlier_fraction if loop else sm.min_inlier_fraction,
-                          lc.max_rmse if loop else sm.max_rmse, sm.degeneracy_ratio,
-                          lc.min_score_margin if loop else 0.0)
-
     def _sequential_match(self, key: int, poses: np.ndarray) -> None:
-        sm = self.config.scan_matching
-        prev = key - 1
-        first = max(0, key - sm.sequential_keyframes)
-        clouds = [self._keyframes[i].points for i in range(first, key)]
-        reference = ReferenceCloud(submap_points(clouds, poses[first:key], poses[prev]),
-                                   sm.point_spacing)
-        guess = between(poses[prev], poses[key])
-        result = match(self._keyframes[key].points, reference, guess, sm.sequential_window,
-                       max(sm.point_spacing, 0.025), math.radians(0.5), sm.icp_iterations,
-                       sm.icp_max_distance, self._gates(loop=False))
+        result = sequential_match(self._keyframes, key, poses, self.config)
         if result.accepted:
-            # gated by fitness; Gaussian, so it averages with the odometry by their sigmas
-            self.graph.add_between(prev, key, result.pose, sigmas_information(sm.sigma),
+            self.graph.add_between(key - 1, key, result.pose,
+                                   sigmas_information(self.config.scan_matching.sigma),
                                    'sequential')
             self.stats.sequential_matches += 1
         else:
             self.stats.sequential_failures += 1
 
-    def _search_loops(self, key: int, poses: np.ndarray) -> bool:
-        """Match the new keyframe against submaps of older nearby keyframes, each in a window
-        as large as the graph's uncertainty between them; add confirmed closures.
-
-        A submap is a run of consecutive keyframes (one pass through a place), so it is
-        internally consistent; matching against all old keyframes at once would mix passes
-        that disagree by the very drift the closure is meant to remove.
-        """
-        lc = self.config.loop_closure
-        self._hypotheses = [h for h in self._hypotheses
-                            if key - h.keyframe <= lc.confirm_keyframes]
-        if key - self._last_loop_keyframe < lc.cooldown_keyframes:
-            return False
-        travel_now = self._keyframes[key].travel
-        travel = np.array([k.travel for k in self._keyframes[:key]])
-        cand = np.flatnonzero(travel_now - travel >= lc.min_travel)
-        if cand.size == 0:
-            return False
-        dist = np.hypot(poses[cand, 0] - poses[key, 0], poses[cand, 1] - poses[key, 1])
-        sigma_xy, _ = self._relative_sigmas(int(cand[np.argmin(dist)]), key)
-        near = np.sort(cand[dist <= lc.search_radius + lc.uncertainty_sigmas * sigma_xy])
-        if near.size == 0:
-            return False
-        runs = np.split(near, np.flatnonzero(np.diff(near) > 1) + 1)
-        distance = dict(zip(cand.tolist(), dist.tolist()))
-        anchors = sorted((min(run.tolist(), key=distance.get) for run in runs),
-                         key=distance.get)[:lc.max_candidates]
-        last_eligible = int(cand[-1])
-        for anchor in anchors:
-            sigma_xy, sigma_t = self._relative_sigmas(anchor, key)
-            if distance[anchor] > lc.search_radius + lc.uncertainty_sigmas * sigma_xy:
-                continue
-            spread = lc.uncertainty_sigmas
-            window = (float(np.clip(spread * sigma_xy, lc.window[0], lc.max_window[0])),
-                      float(np.clip(spread * sigma_xy, lc.window[1], lc.max_window[1])),
-                      float(np.clip(spread * sigma_t, lc.window[2], lc.max_window[2])))
-            submap = np.arange(max(0, anchor - lc.submap_keyframes),
-                               min(last_eligible, anchor + lc.submap_keyframes) + 1)
-            hypothesis = self._try_loop(anchor, submap, key, poses, window)
-            if hypothesis is None:
-                continue
-            partners = [h for h in self._hypotheses if h.agrees(hypothesis, poses,
-                                                               lc.confirm_distance,
-                                                               lc.confirm_angle)]
-            self._hypotheses.append(hypothesis)
-            if len(partners) < lc.confirmations:
-                return False
-            for h in (*partners, hypothesis):
-                if not h.added:
-                    self._add_loop(h)
-            self._last_loop_keyframe = key
-            return True
-        return False
-
-    def _relative_sigmas(self, i: int, j: int) -> tuple[float, float]:
-        """(position sigma [m], heading sigma [rad]) of x_i⁻¹ ⊕ x_j from iSAM2's marginals."""
-        cov = self.graph.relative_covariance(i, j)
-        return (math.sqrt(max(float(np.linalg.eigvalsh(cov[:2, :2])[-1]), 0.0)),
-                math.sqrt(max(float(cov[2, 2]), 0.0)))
-
-    def _try_loop(self, anchor: int, reference_keyframes: np.ndarray, key: int,
-                  poses: np.ndarray, window: tuple[float, float, float]
-                  ) -> _LoopHypothesis | None:
-        """Scan-match keyframe ``key`` against the map of ``reference_keyframes`` (in
-        ``anchor``'s frame); the hypothesis — tied to the reference keyframe nearest to the
-        matched pose — if it passes the fitness gates and the χ² consistency gate."""
-        lc, sm = self.config.loop_closure, self.config.scan_matching
-        self.stats.loop_attempts += 1
-        idx = [int(i) for i in reference_keyframes]
-        reference = ReferenceCloud(submap_points([self._keyframes[i].points for i in idx],
-                                                 poses[idx], poses[anchor]), sm.point_spacing)
-        guess = between(poses[anchor], poses[key])
-        result = match(self._keyframes[key].points, reference, guess, window,
-                       lc.coarse_resolution, lc.angle_step, sm.icp_iterations,
-                       sm.icp_max_distance, self._gates(loop=True))
-        if not result.accepted:
-            return None
-        # the reference must not lie in space the new scan saw free (aliasing check); the
-        # laser sits at the mount, the check is done from there
-        mount = np.asarray(self.config.laser.mount)
-        sensor = compose(result.pose, mount)
-        inv = between(sensor, np.zeros(3))
-        local = transform(reference.points, inv)
-        violation, considered = free_space_violation(*self._newest_beams, local)
-        if violation > lc.max_free_space_violation:
-            self.stats.loop_free_space += 1
-            return None
-        matched = compose(poses[anchor], result.pose)
-        near = np.asarray(idx)[np.argmin(np.hypot(poses[idx, 0] - matched[0],
-                                                  poses[idx, 1] - matched[1]))]
-        other = int(near)
-        measurement = between(poses[other], matched)
-        result = replace(result, pose=measurement)
-        information = sigmas_information(lc.sigma)
-        chi2 = self.graph.consistency(other, key, measurement, information)
-        if chi2 > lc.max_chi2:
-            self.stats.loop_inconsistent += 1
-            self._log(f'loop closure {other} -> {key} rejected: inconsistent with the graph '
-                      f'(χ² {chi2:.1f} > {lc.max_chi2:g})')
-            return None
-        return _LoopHypothesis(key, other, result, information, between(poses[other],
-                                                                         poses[key]))
-
-    def _add_loop(self, h: _LoopHypothesis) -> None:
+    def _add_loop(self, h: LoopHypothesis) -> None:
         self.graph.add_between(h.other, h.keyframe, h.result.pose, h.information, 'loop',
                                robust=True)
         h.added = True
@@ -1088,46 +873,26 @@ class SemanticMapper:
                          f'{(aligned.stamp_ns - self._odom_stamps[-1]) / NS:.6g} s from the '
                          f'newest odometry, more than association.max_time_jump ({jump:g} s)')
         tol = int(self.config.association.posterior_tolerance * NS)
-        oldest = self._recent[0].stamp_ns if self._recent else None
+        oldest = self._timing.oldest_scan_ns
         if oldest is not None and aligned.stamp_ns < oldest - tol:
             self._reject('posterior_stale', f'stamp {aligned.stamp_ns} ns is older than the '
                          f'scans kept ({self.config.association.history:g} s history)')
-        self._pending_posteriors.append(aligned)
         self.stats.accepted['posterior'] += 1
-        self._pending_posteriors.sort(key=lambda p: p.stamp_ns)
-        while len(self._pending_posteriors) > self.config.association.max_pending:
-            old = self._pending_posteriors.pop(0)
+        for old in self._timing.queue(aligned):
             self._reject('posterior_no_scan', f'no scan decided for the posterior at '
                          f'{old.stamp_ns} ns (queue full)', raise_it=False)
         self._resolve_posteriors(final=False)
 
     def _resolve_posteriors(self, final: bool) -> None:
-        if not self._pending_posteriors:
-            return
-        tol = int(self.config.association.posterior_tolerance * NS)
-        latest = self._last_scan_stamp
-        stamps = [r.stamp_ns for r in self._recent]
-        remaining = []
-        for post in self._pending_posteriors:
-            t = post.stamp_ns
-            i = bisect.bisect_left(stamps, t)
-            best = None
-            for j in (i - 1, i):
-                if 0 <= j < len(stamps) and abs(stamps[j] - t) <= tol and (
-                        best is None or abs(stamps[j] - t) < abs(stamps[best] - t)):
-                    best = j
-            if best is not None and (final or latest >= t + abs(stamps[best] - t)):
-                self._transaction('posterior', self._integrate_semantic, post,
-                                  self._recent[best])
-            elif best is None and (final or latest >= t + tol):
-                self._reject('posterior_no_scan', f'no scan within '
-                             f'{self.config.association.posterior_tolerance:g} s of the '
-                             f'posterior at {t} ns', raise_it=False)
-            else:
-                remaining.append(post)
-        self._pending_posteriors = remaining
+        matched, unmatched = self._timing.decide(self._last_scan_stamp, final)
+        for post, record in matched:
+            self._transaction('posterior', self._integrate_semantic, post, record)
+        for post in unmatched:
+            self._reject('posterior_no_scan', f'no scan within '
+                         f'{self.config.association.posterior_tolerance:g} s of the '
+                         f'posterior at {post.stamp_ns} ns', raise_it=False)
 
-    def _integrate_semantic(self, post: PlacePosterior, record: _ScanRecord) -> None:
+    def _integrate_semantic(self, post: PlacePosterior, record: ScanRecord) -> None:
         sem = self.config.semantic
         if not self._moved(self._last_semantic, record.odom_sensor, sem.min_travel,
                            sem.min_rotation):
@@ -1269,23 +1034,10 @@ class SemanticMapper:
         correction = self._map_from_corrected()
         if correction is None or not self._odom_stamps:
             return None
-        odom = self._odom_poses[-1]           # continuous (jump-corrected) odometry
-        pose = correction.compose(odom)
-        delta = self._keyframes[-1].odom.between(odom)
         key = len(self._keyframes) - 1
-        cached = self._marginal_cache
-        if cached is None or cached[:2] != (key, self.graph.stats.updates):
-            try:
-                marginal = self.graph.marginal_covariance(key)
-            except Exception as exc:  # an ill-conditioned graph: the pose is still right
-                self._warn(f'no marginal covariance for keyframe {key}: '
-                           f'{type(exc).__name__}: {exc}')
-                marginal = np.full((3, 3), np.nan)
-            cached = self._marginal_cache = (key, self.graph.stats.updates, marginal)
-        local = propagate_covariance(cached[2], delta.as_array(),
-                                     np.square(self._odometry_sigma(delta)))
-        return RobotPose(self._odom_stamps[-1], pose, rotate_covariance(local, pose.theta),
-                         correction.compose(self._odom_correction))
+        return self._robot_pose.estimate(self.graph, key, self._keyframes[key].odom,
+                                         self._odom_stamps[-1], self._odom_poses[-1],
+                                         correction, self._odom_correction)
 
     def snapshot(self) -> SemanticMap:
         self.settle()
