@@ -155,3 +155,15 @@ def region_posterior(world: World, pose: Pose2D, names: tuple[str, ...], stamp_n
         p = np.full(k, (1.0 - confidence) / max(k - 1, 1))
         p[names.index(region)] = confidence
     return PlacePosterior(stamp_ns, frame_id, names, p / p.sum())
+
+
+def drifted_log(log, heading_bias: float, scale: float, noise: tuple[float, float] = (0.0, 0.0),
+                rng: np.random.Generator | None = None):
+    """A copy of a :class:`~semantic_nav.mapping.carmen.CarmenLog` whose robot poses are
+    :func:`drifting_odometry` of its own (a corrected log turned into a drifting one: the
+    drift a SLAM back end must remove, with the original poses as ground truth)."""
+    import dataclasses
+
+    odometry = drifting_odometry(log.robot_poses(), heading_bias, scale, noise, rng)
+    scans = [dataclasses.replace(s, robot_pose=Pose2D(*p)) for s, p in zip(log.scans, odometry)]
+    return dataclasses.replace(log, scans=scans, odometry=[])
