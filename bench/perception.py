@@ -1,23 +1,24 @@
-"""Place categorization speed (issue: perception), on full-size networks with random weights.
+"""Place categorization speed and precision (issues: perception, 14), on full-size networks
+with random weights.
 
 Figures (torch threads = available cores; OMP_WAIT_POLICY=PASSIVE as in the node and CLI,
 see docs/perception.md):
-  * CNN forward of one 227x227 image (Places205 CaffeNet topology, float32, exact) [ms],
-    and the same network written the obvious way (torch LRN, ReLU before pooling, NCHW) as the
-    baseline measured in this run;
-  * batched offline throughput: network only, and end to end from 640x480 RGB frames
-    (resize + normalise + network) [images/s];
-  * torchvision-layout AlexNet (alexnet_places365.pth.tar) single 224x224 [ms];
-  * bfloat16 precision (not exact), and the shipped default (``precision: auto``: bfloat16 on
-    CPUs that compute it natively, else float32), which carries the issue's targets for the
-    single-image forward, batched throughput and end-to-end classification;
+  * float32 (the shipped default, exact): CNN forward of one 227x227 image (Places205
+    CaffeNet topology) [ms] (target <= 20 ms) and batched throughput, batch 32 [images/s]
+    (target >= 120), each technique paired with plain eager torch (stock layers, NCHW,
+    ``no_grad``) in the same run: channels-last memory, ``inference_mode``, the project's layers,
+    ``torch.jit.freeze``, ``torch.jit.optimize_for_inference`` (oneDNN), one thread;
+  * the same network with other OpenMP wait policies (ACTIVE; libgomp's bounded spin before
+    sleeping), each in a separate process (the policy is fixed when torch loads);
+  * the faster, inexact mode (``precision: bfloat16``): its speed and its measured deviation from
+    float32 in this run (probabilities, fc7, top-1 agreement) on preprocessed synthetic images;
+  * classification end to end from 640x480 RGB frames (reference recipe of the family, and the
+    paper's squeeze) [images/s]; torchvision-layout AlexNet single 224x224 [ms];
   * one-vs-all forest inference per classifier and frame [ms]; training one class from 80
     positive and 26,000 negative synthetic 4096-d fc7 vectors [s] with its held-out AUC, and
     scikit-learn's plain RandomForestClassifier on the same data as the baseline;
   * Bayes filter update for 220 classes [ms] (baseline: the dense-matrix transition);
-  * loading a full-size .caffemodel (230 MB) and building the network [s];
-  * the network with OMP_WAIT_POLICY=ACTIVE (spinning threads, for dedicated cores), in a
-    separate process.
+  * loading a full-size .caffemodel (230 MB) and building the network [s].
 """
 
 from __future__ import annotations
@@ -96,97 +97,118 @@ def _naive_caffenet(net):
     return nn.Sequential(*mods).eval()
 
 
-def bench_networks(bench: Bench, repeat: int) -> None:
+def _synthetic_frames(n: int, seed: int = 0) -> list[np.ndarray]:
+    """640x480 RGB frames with smooth structure and noise (closer to camera images than
+    uniform noise)."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:480, 0:640]
+    frames = []
+    for _ in range(n):
+        f = rng.uniform(4, 40, 6)
+        base = np.stack([128 + 90 * np.sin(xx / f[c] + yy / f[c + 3] + rng.uniform(0, 6))
+                         for c in range(3)], axis=-1)
+        frames.append(np.clip(base + rng.normal(0, 20, base.shape), 0, 255).astype(np.uint8))
+    return frames
+
+
+def _traced(module, example, optimize: bool):
+    import torch
+    with torch.no_grad():
+        frozen = torch.jit.freeze(torch.jit.trace(module, example, check_trace=False))
+        return torch.jit.optimize_for_inference(frozen) if optimize else frozen
+
+
+def bench_float32_techniques(bench: Bench, repeat: int, quick: bool) -> dict:
+    """Single-image and batched float32 forward: each technique paired with plain eager torch
+    (the baseline) so that both see the same load from other processes."""
     import torch
 
-    from semantic_perception.network import caffe_io
     from semantic_perception.network.architectures import build_caffe_chain
-    from semantic_perception.network.model import NetworkModel
-    from semantic_perception.network.preprocessing import InputSpec
-    from semantic_perception.network.synthetic import random_alexnet_state_dict, random_caffenet
-    from semantic_perception.network.torch_io import build_torchvision_alexnet
+    from semantic_perception.network.synthetic import random_caffenet
 
     net = random_caffenet(205, seed=0)
-    model = NetworkModel(build_caffe_chain(net), InputSpec.caffe(), None, '<bench>', 'caffe')
     naive = _naive_caffenet(net)
+    naive_cl = _naive_caffenet(net).to(memory_format=torch.channels_last)
+    ours = build_caffe_chain(net).eval().to(memory_format=torch.channels_last)
 
-    def run_naive(x):
+    def cl(t):
+        return t.contiguous(memory_format=torch.channels_last)
+
+    def no_grad(module, x):
+        with torch.no_grad():
+            return module(x)
+
+    def inference(module, x):
         with torch.inference_mode():
-            return naive(x)
+            return module(x)
 
-    x1 = torch.randn(1, 3, 227, 227).contiguous(memory_format=torch.channels_last) * 50
-    x1n = x1.contiguous()
-    torch.testing.assert_close(run_naive(x1n), model.forward(x1)[0], rtol=1e-3, atol=1e-6)
-    ours, base = paired(lambda: model.forward(x1), lambda: run_naive(x1n), repeat * 4)
-    bench.add('CNN forward 1x227x227 (float32, exact, PASSIVE)', median(ours) * 1e3, 'ms',
-
-              note=f'best {min(ours) * 1e3:.1f} ms; exact; the 20 ms target is for the shipped '
-              'default below; paper: 31 ms on a Quadro K4000 GPU')
-    bench.add('  baseline: stock torch layers, NCHW', median(base) * 1e3, 'ms',
-              note=f'best {min(base) * 1e3:.1f} ms; interleaved with ours: '
-              f'{median(base) / median(ours):.2f}x')
-
+    x1 = torch.randn(1, 3, 227, 227) * 50
+    x1c = cl(x1)
     batch = 32
-    xb = torch.randn(batch, 3, 227, 227).contiguous(memory_format=torch.channels_last) * 50
-    xbn = xb.contiguous()
-    ours, base = paired(lambda: model.forward(xb), lambda: run_naive(xbn), max(3, repeat // 2))
-    bench.add(f'CNN batched throughput, network only (batch {batch}, PASSIVE)',
-              batch / median(ours), 'images/s',
-              note=f'best {batch / min(ours):.0f} images/s')
-    bench.add('  baseline: stock torch layers, NCHW', batch / median(base), 'images/s',
-              note=f'best {batch / min(base):.0f} images/s')
+    xb = torch.randn(batch, 3, 227, 227) * 50
+    xbc = cl(xb)
+    freeze = _traced(build_caffe_chain(net).eval().to(memory_format=torch.channels_last), x1c,
+                     False)
+    onednn = _traced(build_caffe_chain(net).eval().to(memory_format=torch.channels_last), x1c,
+                     True)
+    reference = no_grad(naive, x1)  # prob (1, 205)
+    for name, out in (('ours', inference(ours, x1c)), ('freeze', inference(freeze, x1c)),
+                      ('onednn', inference(onednn, x1c))):
+        torch.testing.assert_close(out[0], reference, rtol=1e-3, atol=1e-5,
+                                   msg=lambda m, name=name: f"{name}: {m}")
 
-    rng = np.random.default_rng(0)
-    frames = [rng.integers(0, 256, (480, 640, 3), dtype=np.uint8) for _ in range(batch)]
-    t = time_call(lambda: model.predict(frames, 'squeeze', batch), repeat=max(2, repeat // 2))
-    bench.add('classify 640x480 frames end to end (float32, squeeze)', batch / t, 'images/s',
-              note='resize + normalise + network, batch 32')
-    t1 = time_call(lambda: model.predict(frames[:1], 'squeeze', 1), repeat=repeat * 3)
-    bench.add('classify one 640x480 frame end to end', t1 * 1e3, 'ms')
+    def one_thread(fn):
+        def run():
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)
+            try:
+                return fn()
+            finally:
+                torch.set_num_threads(threads)
+        return run
 
-    tv = build_torchvision_alexnet(random_alexnet_state_dict(365, seed=1))
-    tv_model = NetworkModel(tv, InputSpec.torchvision(), None, '<bench>', 'torch')
-    x224 = torch.randn(1, 3, 224, 224).contiguous(memory_format=torch.channels_last)
-    bench.add('torchvision AlexNet forward 1x224x224 (float32)',
-              time_call(lambda: tv_model.forward(x224), repeat=repeat * 3) * 1e3, 'ms')
+    variants = [
+        ('+ channels-last memory', lambda x, xc: no_grad(naive_cl, xc)),
+        ('+ inference_mode', lambda x, xc: inference(naive_cl, xc)),
+        ("the project's layers (shipped float32 path)", lambda x, xc: inference(ours, xc)),
+        ('+ torch.jit.freeze', lambda x, xc: inference(freeze, xc)),
+        ('+ jit.optimize_for_inference (oneDNN)', lambda x, xc: inference(onednn, xc)),
+    ]
+    results = {}
+    base_all = []
+    for label, fn in variants:
+        ours_t, base_t = paired(lambda fn=fn: fn(x1, x1c), lambda: no_grad(naive, x1),
+                                repeat * 4)
+        results[label] = median(ours_t)
+        base_all += base_t
+        shipped = label.startswith("the project's")
+        bench.add(f'float32 forward 1x227x227: {label}', median(ours_t) * 1e3, 'ms',
+                  target='<= 20' if shipped else '',
+                  note=f'{median(base_t) / median(ours_t):.2f}x plain eager (paired, '
+                  f'{median(base_t) * 1e3:.1f} ms); best {min(ours_t) * 1e3:.1f} ms')
+    if not quick:
+        t1, base_t = paired(one_thread(lambda: inference(ours, x1c)),
+                            lambda: no_grad(naive, x1), repeat * 2)
+        bench.add('float32 forward 1x227x227: the project\'s layers, 1 thread', median(t1) * 1e3,
+                  'ms', note=f'{median(base_t) / median(t1):.2f}x plain eager (2 threads)')
+    bench.add('  baseline: plain eager torch (stock layers, NCHW, no_grad)',
+              median(base_all) * 1e3, 'ms', note=f'best {min(base_all) * 1e3:.1f} ms')
 
-    bf16 = NetworkModel(build_caffe_chain(net), InputSpec.caffe(), None, '<bench>', 'caffe',
-                        precision='bfloat16')
-    bench.add('CNN forward 1x227x227 (bfloat16)',
-              time_call(lambda: bf16.forward(x1), repeat=repeat * 3) * 1e3, 'ms',
-              note='not bit-exact; AMX/AVX512-BF16 CPUs')
-    tb = time_call(lambda: bf16.forward(xb), repeat=max(2, repeat // 2))
-    diff = float((bf16.forward(xb)[0] - model.forward(xb)[0]).abs().max())
-    bench.add('CNN batched throughput (bfloat16)', batch / tb, 'images/s',
-              note=f'max |prob - float32 prob| = {diff:.2g} on random weights')
-
-    # the shipped default (config/perception.yaml, precision: auto)
-    from semantic_perception.network.model import resolve_precision
-    default = NetworkModel(build_caffe_chain(net), InputSpec.caffe(), None, '<bench>', 'caffe',
-                           precision='auto')
-    resolved = resolve_precision('auto')
-    bench.add(f'CNN forward 1x227x227, shipped default (auto -> {resolved})',
-              median(paired(lambda: default.forward(x1), lambda: None, repeat * 4)[0]) * 1e3,
-              'ms', target='<= 20', note='precision: auto in config/perception.yaml')
-    bench.add(f'CNN batched throughput, shipped default (auto -> {resolved})',
-              batch / time_call(lambda: default.forward(xb), repeat=max(2, repeat // 2)),
-              'images/s', target='>= 100')
-    bench.add(f'classify 640x480 frames end to end, shipped default (auto -> {resolved})',
-              batch / time_call(lambda: default.predict(frames, 'squeeze', batch),
-                                repeat=max(2, repeat // 2)), 'images/s', target='>= 100',
-              note='resize + normalise + network, batch 32')
-
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / 'places205.caffemodel'
-        caffe_io.write_caffemodel(net, path, 'v1', 'legacy')
-        size_mb = path.stat().st_size / 1e6
-        start = time.perf_counter()
-        build_caffe_chain(caffe_io.read_caffemodel(path))
-        bench.add('load + build a full-size .caffemodel', time.perf_counter() - start, 's',
-                  note=f'{size_mb:.0f} MB, V1 layers, legacy shapes')
+    batch_variants = variants[2:] if quick else variants
+    base_all = []
+    for label, fn in batch_variants:
+        ours_t, base_t = paired(lambda fn=fn: fn(xb, xbc), lambda: no_grad(naive, xb),
+                                max(2, repeat // 2))
+        base_all += base_t
+        shipped = label.startswith("the project's")
+        bench.add(f'float32 batched throughput (batch {batch}): {label}',
+                  batch / median(ours_t), 'images/s', target='>= 120' if shipped else '',
+                  note=f'{median(base_t) / median(ours_t):.2f}x plain eager (paired)')
+    bench.add('  baseline: plain eager torch, batched', batch / median(base_all), 'images/s')
+    return {'net': net, 'x1c': x1c, 'xbc': xbc}
 
 
-_ACTIVE_PROBE = """
+_POLICY_PROBE = """
 import json, os, time
 import numpy as np
 import semantic_perception.network
@@ -212,17 +234,83 @@ print(json.dumps({'single_ms': float(np.median(ts)) * 1e3, 'best_ms': min(ts) * 
 
 
 def bench_wait_policy(bench: Bench, repeat: int) -> None:
-    """The same network with spinning OpenMP threads (a separate process: the policy is fixed
-    when torch loads). Faster on dedicated cores, much slower when other jobs share them."""
-    env = dict(os.environ, OMP_WAIT_POLICY='ACTIVE', BENCH_THREADS=str(_cores()),
-               BENCH_REPEAT=str(repeat * 4))
-    out = subprocess.run([sys.executable, '-c', _ACTIVE_PROBE], env=env, capture_output=True,
-                         text=True, timeout=600, check=True)
-    res = json.loads(out.stdout.strip().splitlines()[-1])
-    bench.add('CNN forward 1x227x227, OMP_WAIT_POLICY=ACTIVE', res['single_ms'], 'ms',
-              note=f'best {res["best_ms"]:.1f} ms; for dedicated cores')
-    bench.add('CNN batched throughput, OMP_WAIT_POLICY=ACTIVE', res['batch_ips'], 'images/s',
-              note='network only, batch 32')
+    """The float32 network with other OpenMP wait policies, each in a separate process (the
+    policy is fixed when torch loads), next to PASSIVE in a process of its own."""
+    policies = [('PASSIVE (shipped)', {'OMP_WAIT_POLICY': 'PASSIVE'}),
+                ('ACTIVE (spinning)', {'OMP_WAIT_POLICY': 'ACTIVE'}),
+                ('spin 10k then sleep', {'GOMP_SPINCOUNT': '10000'})]
+    for label, extra in policies:
+        env = dict(os.environ, BENCH_THREADS=str(_cores()), BENCH_REPEAT=str(repeat * 4))
+        env.pop('OMP_WAIT_POLICY', None)
+        env.pop('GOMP_SPINCOUNT', None)
+        env.update(extra)
+        out = subprocess.run([sys.executable, '-c', _POLICY_PROBE], env=env,
+                             capture_output=True, text=True, timeout=600, check=True)
+        res = json.loads(out.stdout.strip().splitlines()[-1])
+        bench.add(f'float32 forward 1x227x227, OMP wait {label}', res['single_ms'], 'ms',
+                  note=f'best {res["best_ms"]:.1f} ms; own process')
+        bench.add(f'float32 batched throughput, OMP wait {label}', res['batch_ips'],
+                  'images/s', note='network only, batch 32')
+
+
+def bench_models(bench: Bench, repeat: int, shared: dict) -> None:
+    import torch
+
+    from semantic_perception.network import caffe_io
+    from semantic_perception.network.architectures import build_caffe_chain
+    from semantic_perception.network.model import NetworkModel
+    from semantic_perception.network.preprocessing import InputSpec, preprocess
+    from semantic_perception.network.synthetic import random_alexnet_state_dict
+    from semantic_perception.network.torch_io import build_torchvision_alexnet
+
+    net, x1c, xbc = shared['net'], shared['x1c'], shared['xbc']
+    batch = xbc.shape[0]
+    model = NetworkModel(build_caffe_chain(net), InputSpec.caffe(), None, '<bench>', 'caffe')
+    assert model.precision == 'float32'  # the default
+    frames = _synthetic_frames(batch)
+
+    # the faster, inexact mode and its deviation from float32, measured now
+    bf16 = NetworkModel(build_caffe_chain(net), InputSpec.caffe(), None, '<bench>', 'caffe',
+                        precision='bfloat16')
+    f32_t, bf_t = paired(lambda: model.forward(x1c), lambda: bf16.forward(x1c), repeat * 2)
+    bench.add('bfloat16 forward 1x227x227 (opt-in, inexact)', median(bf_t) * 1e3, 'ms',
+              note=f'{median(f32_t) / median(bf_t):.2f}x float32 (paired); fast only with '
+              'AMX / AVX512-BF16')
+    tb = time_call(lambda: bf16.forward(xbc), repeat=max(2, repeat // 2))
+    bench.add('bfloat16 batched throughput (opt-in)', batch / tb, 'images/s')
+    x, _ = preprocess(frames, model.spec, 'auto')
+    p32, f32 = (t.numpy() for t in model.forward(x))
+    p16, f16 = (t.numpy() for t in bf16.forward(x))
+    fc7_rel = float(np.abs(f16 - f32).max() / max(float(np.abs(f32).max()), 1e-12))
+    agree = float(np.mean(p16.argmax(1) == p32.argmax(1)))
+    bench.add('bfloat16 deviation: max |prob - float32 prob|', float(np.abs(p16 - p32).max()),
+              '', note=f'{batch} synthetic 640x480 frames, caffe recipe, random weights '
+              f'(not the real network); top-1 agrees on {agree:.0%}')
+    bench.add('bfloat16 deviation: max |fc7 - float32 fc7| / max |fc7|', fc7_rel, '')
+
+    for mode in ('auto', 'squeeze'):
+        t = time_call(lambda mode=mode: model.predict(frames, mode, batch),
+                      repeat=max(2, repeat // 2))
+        bench.add(f'classify 640x480 frames end to end (float32, {mode}'
+                  f'{" = caffe recipe" if mode == "auto" else ""})', batch / t, 'images/s',
+                  note='resize + normalise + network, batch 32')
+    t1 = time_call(lambda: model.predict(frames[:1], 'auto', 1), repeat=repeat * 3)
+    bench.add('classify one 640x480 frame end to end (float32, auto)', t1 * 1e3, 'ms')
+
+    tv = build_torchvision_alexnet(random_alexnet_state_dict(365, seed=1))
+    tv_model = NetworkModel(tv, InputSpec.torchvision(), None, '<bench>', 'torch')
+    x224 = torch.randn(1, 3, 224, 224).contiguous(memory_format=torch.channels_last)
+    bench.add('torchvision AlexNet forward 1x224x224 (float32)',
+              time_call(lambda: tv_model.forward(x224), repeat=repeat * 3) * 1e3, 'ms')
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / 'places205.caffemodel'
+        caffe_io.write_caffemodel(net, path, 'v1', 'legacy')
+        size_mb = path.stat().st_size / 1e6
+        start = time.perf_counter()
+        build_caffe_chain(caffe_io.read_caffemodel(path))
+        bench.add('load + build a full-size .caffemodel', time.perf_counter() - start, 's',
+                  note=f'{size_mb:.0f} MB, V1 layers, legacy shapes')
 
 
 def bench_forests(bench: Bench, quick: bool) -> None:
@@ -293,7 +381,8 @@ def main() -> int:
     torch.set_num_threads(_cores())
     repeat = 3 if bench.quick else 7
     load_before = os.getloadavg()[0]
-    bench_networks(bench, repeat)
+    shared = bench_float32_techniques(bench, repeat, bench.quick)
+    bench_models(bench, repeat, shared)
     bench_wait_policy(bench, repeat)
     bench_forests(bench, bench.quick)
     bench_filter(bench)

@@ -21,8 +21,10 @@ import os
 # Let torch's OpenMP threads sleep instead of spinning while they wait for each other. On a
 # robot (or a shared machine) the cores are busy with other nodes; spinning threads then wait
 # for a descheduled peer and a 15 ms forward pass takes 50-300 ms (measured, docs/perception.md).
-# Only effective when set before torch is first imported; an explicit setting wins.
-os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
+# Only effective when set before torch is first imported; an explicit setting wins, and so
+# does GOMP_SPINCOUNT (libgomp's spin-then-sleep, for users who tune the spin themselves).
+if 'GOMP_SPINCOUNT' not in os.environ:
+    os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
 
 _EXPORTS = {
     'ModelFileError': 'errors',
