@@ -244,3 +244,31 @@ def test_node_publishes_boosted_detections_and_survives_bad_input(ros_context):
         executor.shutdown()
         peer.destroy_node()
         node.destroy_node()
+
+
+def test_node_builds_the_chosen_default_classifier(ros_context, tmp_path):
+    import torch
+    from perception_fixtures import small_alexnet_state
+    from rclpy.parameter import Parameter
+
+    from object_boost.classifier import SharedTrunkClassifier
+    from object_boost.ros.object_booster import ObjectBoosterNode
+    weights = tmp_path / 'alexnet-owt-small.pth'
+    torch.save(small_alexnet_state(1000, seed=2), weights)
+    node = ObjectBoosterNode(context=ros_context, parameter_overrides=[
+        Parameter('weights', value=str(weights)), Parameter('domain', value='office')])
+    try:
+        classifier = node._booster.classifier
+        # exact per-crop, float32, the weights' reference recipe: the shipped default
+        assert not isinstance(classifier, SharedTrunkClassifier)
+        assert classifier.model.precision == 'float32' and classifier.recipe == 'torchvision'
+        assert node.get_parameter('inference').value == 'exact'
+    finally:
+        node.destroy_node()
+    node = ObjectBoosterNode(context=ros_context, parameter_overrides=[
+        Parameter('weights', value=str(weights)), Parameter('domain', value='office'),
+        Parameter('inference', value='shared_trunk')])
+    try:
+        assert isinstance(node._booster.classifier, SharedTrunkClassifier)
+    finally:
+        node.destroy_node()
