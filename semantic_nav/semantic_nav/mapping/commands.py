@@ -113,22 +113,27 @@ def _cmd_map_carmen(args: argparse.Namespace) -> int:
     messages: list[str] = []
     mapper = SemanticMapper(config, labels, log=messages.append if not args.verbose else
                             (lambda m: print(m, file=sys.stderr)))
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     with Progress(len(log.scans), 'mapping', unit='scan') as bar:
         feed_carmen(mapper, log, bar)
-    seconds = time.perf_counter() - start
+    mapper.settle()               # the last re-render is part of the mapping
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     smap = mapper.snapshot()
     stats = mapper.stats
     duration = (log.scans[-1].scan.stamp_ns - log.scans[0].scan.stamp_ns) / 1e9
     print(f'{log.source}: {len(log.scans)} scans'
           + (' (time stamps unusable: replaced by the message order)'
              if log.synthetic_stamps else f' over {duration:.0f} s'))
-    print(f'mapped in {seconds:.1f} s: {mapper.num_keyframes} keyframes, '
+    refused = ', '.join(f'{k} {v}' for k, v in sorted(stats.match_refused.items()))
+    speed = f' ({duration / seconds:.0f}x real time)' if not log.synthetic_stamps else ''
+    print(f'mapped in {seconds:.1f} s{speed}, {cpu:.1f} s of CPU: {mapper.num_keyframes} '
+          'keyframes, '
           f'{stats.accepted["scan_integrated"]} scans integrated, '
           f'{stats.sequential_matches} sequential matches ({stats.sequential_failures} '
           f'refused), {len(mapper.loop_closures)} loop closures from '
           f'{stats.loop_attempts} attempts ({stats.loop_inconsistent} inconsistent refused), '
-          f'{stats.rerenders} re-renders ({stats.rerender_seconds:.1f} s)')
+          f'{stats.rerenders} re-renders ({stats.rerender_seconds:.1f} s)'
+          + (f'; refused matches: {refused}' if refused else ''))
     g = smap.geometry
     print(f'map {g.width}×{g.height} cells at {g.resolution:g} m, '
           f'{occupied_cells(smap.occupancy_state())} occupied cells; observation store '

@@ -63,7 +63,8 @@ class LoopHypothesis:
 
 class LoopClosureSearch:
     """See the module docstring. ``stats`` has the counters ``loop_attempts``,
-    ``loop_inconsistent`` and ``loop_free_space`` (the mapper's :class:`MapperStats`)."""
+    ``loop_inconsistent``, ``loop_free_space`` and ``match_refused`` (the mapper's
+    :class:`~semantic_nav.mapping.mapper.MapperStats`)."""
 
     def __init__(self, config: MappingConfig, stats, log: Callable[[str], None]):
         self.config = config
@@ -146,6 +147,7 @@ class LoopClosureSearch:
                        lc.coarse_resolution, lc.angle_step, sm.icp_iterations,
                        sm.icp_max_distance, match_gates(self.config, loop=True))
         if not result.accepted:
+            self.stats.match_refused[f'loop/{result.kind}'] += 1
             return None
         # the reference must not lie in space the new scan saw free (aliasing check); the
         # laser sits at the mount, the check is done from there

@@ -107,6 +107,10 @@ class MapperStats:
     loop_attempts: int = 0
     loop_inconsistent: int = 0
     loop_free_space: int = 0
+    match_refused: Counter = field(default_factory=Counter)
+    """Refused scan matches by ``sequential/<gate>`` and ``loop/<gate>`` (the gate names of
+    :attr:`~semantic_nav.mapping.scan_matching.MatchResult.kind`): a refused match adds no
+    factor, so the estimate keeps the odometry (no jump)."""
     rollbacks: int = 0
     """Items whose processing failed and was undone (``<kind>_failed``)."""
     input_restarts: int = 0
@@ -736,6 +740,7 @@ class SemanticMapper:
             self.stats.sequential_matches += 1
         else:
             self.stats.sequential_failures += 1
+            self.stats.match_refused[f'sequential/{result.kind}'] += 1
 
     def _add_loop(self, h: LoopHypothesis) -> None:
         self.graph.add_between(h.other, h.keyframe, h.result.pose, h.information, 'loop',

@@ -108,6 +108,10 @@ class MatchResult:
     weakest: float = 0.0
     """Smallest / largest eigenvalue of the ICP translation Hessian."""
     reason: str = ''
+    kind: str = ''
+    """Short name of the gate that refused it (diagnostics key): ``too_few_points``,
+    ``not_finite``, ``out_of_reach``, ``search_area``, ``inlier_fraction``, ``rmse``,
+    ``degenerate`` or ``ambiguous``; '' if accepted."""
 
 
 #: Largest likelihood grid a search may build (5000 × 5000 cells, ~0.1 GB as float32 before
@@ -200,26 +204,32 @@ class MatchGates:
     min_score_margin: float = 0.0
 
 
+def _refused(kind: str, guess: np.ndarray | None, reason: str, **result) -> MatchResult:
+    if guess is not None:
+        result['pose'] = guess
+    return MatchResult(False, reason=reason, kind=kind, **result)
+
+
 def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
           window: tuple[float, float, float], resolution: float, angle_step: float,
           icp_iterations: int, icp_max_distance: float, gates: MatchGates) -> MatchResult:
     """Correlative search in ``window`` around ``guess``, ICP, then the gates."""
     guess = np.asarray(guess, dtype=np.float64)
     if len(query) < gates.min_points or len(reference) < gates.min_points:
-        return MatchResult(False, guess, reason=f'too few points ({len(query)} query, '
-                           f'{len(reference)} reference; need {gates.min_points})')
+        return _refused('too_few_points', guess, f'too few points ({len(query)} query, '
+                        f'{len(reference)} reference; need {gates.min_points})')
     if not np.all(np.isfinite(guess)):
-        return MatchResult(False, guess, reason=f'guess {guess} is not finite')
+        return _refused('not_finite', guess, f'guess {guess} is not finite')
     if _out_of_reach(query, reference, guess, window,
                      max(icp_max_distance, gates.inlier_distance)):
         # ICP would find no correspondence from any seed in the window: rejected as before,
         # without a likelihood field spanning the guess and the reference
-        return MatchResult(False, guess, reason='the window around the guess does not reach '
-                           'the reference')
+        return _refused('out_of_reach', guess, 'the window around the guess does not reach '
+                        'the reference')
     cells = _grid_cells(reference, resolution)
     if cells > MAX_FIELD_CELLS:
-        return MatchResult(False, guess, reason=f'search area {cells:.3g} cells exceeds '
-                           f'{MAX_FIELD_CELLS}')
+        return _refused('search_area', guess, f'search area {cells:.3g} cells exceeds '
+                        f'{MAX_FIELD_CELLS}')
     found = search(reference.likelihood_grid(resolution), query, guess, window, angle_step,
                    distinct=(DISTINCT_CELLS, DISTINCT_STEPS) if gates.min_score_margin > 0
                    else None)
@@ -237,17 +247,17 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
     result = {'pose': pose, 'inlier_fraction': fraction, 'rmse': rmse, 'score': score,
               'score_margin': margin, 'weakest': weakest}
     if fraction < gates.min_inlier_fraction:
-        return MatchResult(False, reason=f'inlier fraction {fraction:.2f} < '
-                           f'{gates.min_inlier_fraction:.2f}', **result)
+        return _refused('inlier_fraction', None, f'inlier fraction {fraction:.2f} < '
+                        f'{gates.min_inlier_fraction:.2f}', **result)
     if rmse > gates.max_rmse:
-        return MatchResult(False, reason=f'inlier rms {rmse:.3f} m > {gates.max_rmse} m',
-                           **result)
+        return _refused('rmse', None, f'inlier rms {rmse:.3f} m > {gates.max_rmse} m',
+                        **result)
     if weakest < gates.degeneracy_ratio:
-        return MatchResult(False, reason=f'degenerate (weakest direction {weakest:.3g} < '
-                           f'{gates.degeneracy_ratio})', **result)
+        return _refused('degenerate', None, f'degenerate (weakest direction {weakest:.3g} < '
+                        f'{gates.degeneracy_ratio})', **result)
     if gates.min_score_margin > 0 and not margin >= gates.min_score_margin:
-        return MatchResult(False, reason=f'ambiguous (score margin {margin:.3f} < '
-                           f'{gates.min_score_margin})', **result)
+        return _refused('ambiguous', None, f'ambiguous (score margin {margin:.3f} < '
+                        f'{gates.min_score_margin})', **result)
     return MatchResult(True, **result)
 
 

@@ -13,8 +13,8 @@ closures still run on top).
 
 from __future__ import annotations
 
-from collections import deque
-from dataclasses import dataclass
+from collections import Counter, deque
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -37,6 +37,8 @@ class LaserOdometryStats:
     rejected: int = 0
     too_few_points: int = 0
     stale: int = 0
+    refused: Counter = field(default_factory=Counter)
+    """Rejected matches by the gate that refused them (``MatchResult.kind``)."""
 
 
 class LaserOdometry:
@@ -104,6 +106,7 @@ class LaserOdometry:
             else:
                 self._pose = guess
                 self.stats.rejected += 1
+                self.stats.refused[result.kind] += 1
         else:
             self._pose = guess
             if self._clouds:
