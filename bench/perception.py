@@ -274,8 +274,8 @@ def bench_models(bench: Bench, repeat: int, shared: dict) -> None:
                         precision='bfloat16')
     f32_t, bf_t = paired(lambda: model.forward(x1c), lambda: bf16.forward(x1c), repeat * 2)
     bench.add('bfloat16 forward 1x227x227 (opt-in, inexact)', median(bf_t) * 1e3, 'ms',
-              note=f'{median(f32_t) / median(bf_t):.2f}x float32 (paired); fast only with '
-              'AMX / AVX512-BF16')
+              note=f'{median(f32_t) / median(bf_t):.2f}x as fast as float32 (paired, '
+              f'{median(f32_t) * 1e3:.1f} ms); fast only with AMX / AVX512-BF16')
     tb = time_call(lambda: bf16.forward(xbc), repeat=max(2, repeat // 2))
     bench.add('bfloat16 batched throughput (opt-in)', batch / tb, 'images/s')
     x, _ = preprocess(frames, model.spec, 'auto')
