@@ -33,3 +33,5 @@ segmentation:
   min_id_overlap: 0.3          # a room keeps a previous id when they share this fraction of
                                # the smaller of the two
   max_cells: 40000000          # refuse larger grids (as the mapper's grid.max_cells)
+  max_work_cells: 4000000      # a bigger map (bounding box of its free cells) is segmented on
+                               # coarser cells, then refined at full resolution

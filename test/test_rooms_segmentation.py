@@ -175,6 +175,29 @@ def test_degenerate_maps(free, n_rooms):
     assert (seg.labels > 0).sum() == (free.sum() if n_rooms else 0)
 
 
+def test_big_maps_are_segmented_on_coarser_cells():
+    floor = random_floor(3)
+    fine = segment_rooms(floor.free, floor.resolution)
+    coarse = segment_rooms(floor.free, floor.resolution,
+                           RoomConfig(max_work_cells=floor.free.size // 3))   # 2x coarser
+    assert len(coarse.rooms) == len(fine.rooms)
+    recall, precision = recall_precision(floor.rooms, coarse.labels)
+    assert recall >= 0.96 and precision >= 0.95
+    assert np.array_equal(coarse.labels > 0, fine.labels > 0)   # every free cell is kept
+
+
+def test_a_huge_mostly_unknown_grid_costs_only_its_free_part():
+    floor = random_floor(0)
+    grid = np.zeros((4000, 4000), bool)          # 16 M cells, the floor in one corner
+    h, w = floor.free.shape
+    grid[3000:3000 + h, 100:100 + w] = floor.free
+    seg = segment_rooms(grid, floor.resolution)
+    alone = segment_rooms(floor.free, floor.resolution)
+    assert np.array_equal(seg.labels[3000:3000 + h, 100:100 + w], alone.labels)
+    assert [d.cells.tolist() for d in seg.doors] == \
+        [(d.cells + [3000, 100]).tolist() for d in alone.doors]
+
+
 def test_refuses_bad_input():
     with pytest.raises(ValueError, match='max_cells'):
         segment_rooms(np.zeros((100, 101), bool), RES, RoomConfig(max_cells=10_000))

@@ -76,13 +76,16 @@ class RoomConfig:
     smaller of the two."""
     max_cells: int = 40_000_000
     """Refuse larger grids (the mapper's ``grid.max_cells`` default)."""
+    max_work_cells: int = 4_000_000
+    """A map whose free cells' bounding box holds more cells is segmented on cells 2, 3, ...
+    times larger (fewer than this many), then refined at full resolution (bounded time)."""
 
     def __post_init__(self):
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == 'max_cells':
+            if f.name in ('max_cells', 'max_work_cells'):
                 if not (isinstance(value, int) and 1 <= value <= MAX_CELLS_LIMIT):
-                    raise ValueError(f'max_cells must be an integer in [1, {MAX_CELLS_LIMIT}], '
+                    raise ValueError(f'{f.name} must be an integer in [1, {MAX_CELLS_LIMIT}], '
                                      f'got {value!r}')
             elif not (isinstance(value, (int, float)) and value == value and 0 <= value < 1e6):
                 raise ValueError(f'{f.name} must be a finite number >= 0, got {value!r}')
@@ -122,6 +125,8 @@ class RoomConfig:
             hall_min_area=num('hall_min_area', 0.0, 1e6),
             min_id_overlap=num('min_id_overlap', 0.0, 1.0, False),
             max_cells=node.get_int('max_cells', d.max_cells, min=1, max=MAX_CELLS_LIMIT),
+            max_work_cells=node.get_int('max_work_cells', d.max_work_cells, min=10_000,
+                                        max=MAX_CELLS_LIMIT),
         )
 
 

@@ -25,8 +25,21 @@ def _flood(level: np.ndarray, labels: np.ndarray, n_levels: int) -> None:
     tail = np.full(n_levels, -1, np.int64)
     queued = np.zeros(n, np.bool_)
     for p in range(n):
-        if lab[p] > 0 and lev[p] >= 0:
+        if lab[p] > 0:
             queued[p] = True
+    for p in range(n):
+        if lab[p] <= 0 or lev[p] < 0:
+            continue
+        # only seed cells on a front (next to a cell still to flood) need to be queued
+        r = p // w
+        c = p - r * w
+        front = False
+        for rr in range(max(r - 1, 0), min(r + 2, h)):
+            for cc in range(max(c - 1, 0), min(c + 2, w)):
+                q = rr * w + cc
+                if not queued[q] and lev[q] >= 0:
+                    front = True
+        if front:
             q = lev[p]
             if tail[q] < 0:
                 head[q] = p

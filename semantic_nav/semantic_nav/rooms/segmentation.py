@@ -142,7 +142,11 @@ def segment_rooms(free: np.ndarray, resolution: float, config: RoomConfig = DEFA
     r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, free.shape[0])
     c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, free.shape[1])
     crop = np.ascontiguousarray(free[r0:r1, c0:c1])
-    labels, dist = _segment(crop, resolution, config)
+    factor = int(math.ceil(math.sqrt(crop.size / config.max_work_cells)))
+    if factor > 1:
+        labels, dist = _segment_coarse(crop, resolution, config, factor)
+    else:
+        labels, dist = _segment(crop, resolution, config)
     labels, next_id = _assign_ids(labels, previous, (offset[0] - r0, offset[1] - c0), config,
                                   next_id)
     full = np.zeros(free.shape, np.int32)
@@ -179,6 +183,25 @@ def _segment(free: np.ndarray, resolution: float,
         labels = _split_halls(labels, dist, resolution, config)
     labels[~free] = 0
     return _absorb_small(labels, free, resolution, config), dist
+
+
+def _segment_coarse(free: np.ndarray, resolution: float, config: RoomConfig,
+                    factor: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_segment` of a big map on cells ``factor`` times larger (a coarse cell is free
+    when all its cells are, so no wall opens), its rooms then grown over the fine free cells
+    (runtime and memory stay those of ``max_work_cells`` cells, plus two passes at full size)."""
+    h, w = free.shape
+    hp, wp = -(-h // factor) * factor, -(-w // factor) * factor
+    padded = np.zeros((hp, wp), bool)
+    padded[:h, :w] = free
+    coarse = padded.reshape(hp // factor, factor, wp // factor, factor).all(axis=(1, 3))
+    coarse_labels, _ = _segment(coarse, resolution * factor, config)
+    seeds = np.repeat(np.repeat(coarse_labels, factor, 0), factor, 1)[:h, :w]
+    seeds[~free] = 0
+    dist = _distance(free)
+    level = np.round(dist * LEVELS_PER_CELL).astype(np.int32)
+    level[~free] = -1
+    return flood(level, seeds), dist
 
 
 def _split_halls(labels: np.ndarray, dist: np.ndarray, resolution: float,
