@@ -122,3 +122,7 @@ def test_detect_cli_prints_top5_before_and_after(torchvision_weights, tmp_path, 
                  str(torchvision_weights), '--max-boxes', '5']) == 0
     out = capsys.readouterr().out
     assert 'before' in out and 'after' in out
+    assert main(['detect', str(path), '--place', 'kitchen', '--weights',
+                 str(torchvision_weights), '--max-boxes', '5', '--inference', 'shared_trunk',
+                 '--preprocessing', 'squeeze']) == 0
+    assert 'after' in capsys.readouterr().out
