@@ -1,6 +1,14 @@
 """Semantic mapping speed: grid updates, re-rendering after a loop closure, iSAM2 updates.
 
-Figures (targets from issue 4):
+Figures (targets from issues 4 and 13):
+* the raw MIT CSAIL log mapped as `semantic-nav map-carmen` does (424 s of data) [s, x real
+  time] and its ATE against the corrected log [m];
+* branch and bound against the exhaustive correlative search over the same loop-closure
+  window, on the CSAIL closures' submaps, in the same run (same best score, evaluations and
+  time ratios);
+* drift recovery: the corrected ACES (and, without --quick, Intel) logs with drift added to
+  their poses, mapped back [m ATE];
+* laser odometry alone on the Deutsches Museum ROS 1 bag (no odometry, 35 Hz) [x real time];
 * scan updates/s into a 13-class grid at 0.05 m (60° camera FOV, 5 m semantic range,
   360-beam scans in a synthetic building), through the compiled kernel the mapper uses, and
   a pure-numpy implementation of the same update measured in the same run (the baseline);
@@ -239,6 +247,136 @@ def bench_incremental_rerender(bench: Bench) -> None:
               note=f'office floor; all moved: {times[1.0]:.3f} s '
                    f'({times[1.0] / times[0.01]:.1f}x longer)')
 
+CARMEN = REPO / 'test' / 'data' / 'carmen'
+DEUTSCHES_MUSEUM = REPO / 'test' / 'data' / 'rosbag1' / 'b0-2014-07-21-12-42-53-short.bag'
+
+
+def _map_carmen(log, odometry_log=None):
+    """(mapper, wall s, CPU s): ``odometry_log``'s poses (default: the log's) through the
+    mapper with the shipped config, the final re-render included."""
+    from semantic_nav.mapping.commands import carmen_config, feed_carmen
+    from semantic_nav.mapping.config import load_mapping_config
+    from semantic_nav.mapping.mapper import SemanticMapper
+    from semantic_perception.common.labels import load_label_set
+
+    mapper = SemanticMapper(carmen_config(load_mapping_config(), log), load_label_set())
+    start, cpu = time.perf_counter(), time.process_time()
+    feed_carmen(mapper, odometry_log or log)
+    mapper.settle()
+    return mapper, time.perf_counter() - start, time.process_time() - cpu
+
+
+def bench_csail(bench: Bench):
+    """The raw MIT CSAIL log as `semantic-nav map-carmen` maps it; returns the mapper."""
+    from semantic_nav.mapping.carmen import read_carmen_log
+    from semantic_nav.mapping.commands import compare_with_reference
+
+    log = read_carmen_log(CARMEN / 'mit-csail.clf.gz')
+    reference = read_carmen_log(CARMEN / 'csail-corrected.log.gz')
+    duration = (log.scans[-1].scan.stamp_ns - log.scans[0].scan.stamp_ns) / 1e9
+    mapper, wall, cpu = _map_carmen(log)
+    _, error, _ = compare_with_reference(log, reference, mapper.scan_trajectory()[1])
+    s = mapper.stats
+    note = (f'{duration:.0f} s of data, {len(log.scans)} scans, {mapper.num_keyframes} '
+            f'keyframes, {len(mapper.loop_closures)} closures from {s.loop_attempts} attempts')
+    bench.add('CSAIL map-carmen, mapping', wall, 's', '<= 11', note=f'{note}; {cpu:.1f} s CPU')
+    bench.add('CSAIL map-carmen speed', duration / wall, 'x real time', '>= 40',
+              note=f'{duration / cpu:.0f}x in CPU time')
+    bench.add('CSAIL ATE rms vs the corrected log', error.rms, 'm', '<= 0.20',
+              note=f'max {error.max:.2f} m, heading rms {math.degrees(error.heading_rms):.1f}°')
+    return mapper
+
+
+def bench_drift_recovery(bench: Bench) -> None:
+    """Corrected Intel / ACES logs with drift added to their poses, mapped back."""
+    from semantic_nav.mapping.carmen import read_carmen_log
+    from semantic_nav.mapping.commands import compare_with_reference
+    from semantic_nav.mapping.synthetic import drifted_log
+
+    cases = [('aces', 0.01, 1.02), ('aces', 0.02, 0.98)]
+    if not bench.quick:
+        cases += [('intel', 0.01, 1.02), ('intel', 0.02, 0.98)]
+    for name, bias, scale in cases:
+        log = read_carmen_log(CARMEN / f'{name}-corrected.log.gz')
+        drifted = drifted_log(log, bias, scale, (0.005, 0.002), np.random.default_rng(7))
+        mapper, wall, _ = _map_carmen(log, drifted)
+        odometry, error, _ = compare_with_reference(drifted, log, mapper.scan_trajectory()[1])
+        bench.add(f'{name} + drift ({bias} rad/m, scale {scale}): ATE rms', error.rms, 'm',
+                  '<= 0.23', note=f'drift {odometry.rms:.1f} m rms / {odometry.max:.1f} m max; '
+                  f'max {error.max:.2f} m; {len(mapper.loop_closures)} closures; {wall:.1f} s')
+
+
+def bench_laser_odometry(bench: Bench) -> None:
+    """Laser odometry alone on the Deutsches Museum ROS 1 bag (no odometry, 35 Hz)."""
+    from semantic_nav.mapping.config import load_mapping_config
+    from semantic_nav.replay import convert
+    from semantic_nav.replay.bag_source import BagSource
+    from semantic_nav.replay.laser_odometry import LaserOdometry
+
+    with BagSource(DEUTSCHES_MUSEUM, {'scan': 'horizontal_laser_2d'}) as bag:
+        scans = [convert.scan(m) for _, _, m in bag.messages(['scan'])]
+    duration = (scans[-1].stamp_ns - scans[0].stamp_ns) / 1e9
+    cpu = []
+
+    def run():
+        lo = LaserOdometry(load_mapping_config())
+        start = time.process_time()
+        for scan in scans:
+            lo.add_scan(scan)
+        cpu.append(time.process_time() - start)
+        return lo
+
+    wall = time_call(run, repeat=1 if bench.quick else 3)
+    lo = run()
+    bench.add('laser odometry speed (Deutsches Museum bag)', duration / wall, 'x real time',
+              '>= 20', note=f'{len(scans)} scans over {duration:.1f} s in {wall:.2f} s '
+              f'({duration / float(np.median(cpu)):.0f}x in CPU time); {lo.stats.matched} '
+              f'matched, {lo.stats.rejected} refused')
+
+
+def bench_branch_and_bound(bench: Bench, mapper) -> None:
+    """The loop-closure search window on real submaps: branch and bound against the
+    exhaustive search over the same discretisation, on the CSAIL closures' keyframes."""
+    from semantic_nav.mapping.correlative import search
+    from semantic_nav.mapping.graph_files import between
+    from semantic_nav.mapping.scan_matching import ReferenceCloud, submap_points
+
+    lc = mapper.config.loop_closure
+    poses = mapper.keyframe_poses()
+    keyframes = mapper._keyframes
+    events = mapper.loop_closures[::max(1, len(mapper.loop_closures) // (4 if bench.quick
+                                                                        else 10))]
+    window = (3.0, 3.0, math.radians(15.0))
+    offset = np.array([0.6, -0.4, math.radians(4.0)])
+    cases = []
+    for e in events:
+        idx = list(range(max(0, e.other - lc.submap_keyframes),
+                         min(len(keyframes), e.other + lc.submap_keyframes + 1)))
+        reference = ReferenceCloud(submap_points([keyframes[i].points for i in idx],
+                                                 poses[idx], poses[e.other]), 0.05)
+        grid = reference.likelihood_grid(lc.coarse_resolution)
+        guess = between(poses[e.other], poses[e.keyframe]) + offset
+        cases.append((grid, keyframes[e.keyframe].points, guess))
+    found = {}
+
+    def run(method):
+        found[method] = [search(g, q, c, window, lc.angle_step, method) for g, q, c in cases]
+
+    repeat = 1 if bench.quick else 3
+    slow = time_call(lambda: run('exhaustive'), repeat=repeat, warmup=1)
+    fast = time_call(lambda: run('bnb'), repeat=repeat, warmup=1)
+    same = all(a.score == b.score for a, b in zip(found['exhaustive'], found['bnb']))
+    evals = (sum(r.evaluations for r in found['exhaustive'])
+             / max(1, sum(r.evaluations for r in found['bnb'])))
+    note = (f'{len(cases)} CSAIL closures, window ±3 m ±15° at {lc.coarse_resolution} m / '
+            f'{math.degrees(lc.angle_step):g}°, guess off by 0.72 m, 4°')
+    bench.add('B&B vs exhaustive: same best score', float(same), 'bool', '>= 1', note=note)
+    bench.add('B&B vs exhaustive: fewer evaluations', evals, 'x', '>= 10')
+    bench.add('B&B vs exhaustive: speed-up', slow / fast, 'x', '>= 5',
+              note=f'exhaustive {slow / len(cases) * 1e3:.0f} ms, B&B '
+              f'{fast / len(cases) * 1e3:.1f} ms per search')
+
+
 
 def bench_isam2(bench: Bench) -> None:
     import gtsam
@@ -347,6 +485,11 @@ def bench_map_publication(bench: Bench) -> None:
 
 def main() -> int:
     bench = Bench('mapping', __doc__)
+    mapper = bench_csail(bench)
+    bench_branch_and_bound(bench, mapper)
+    del mapper
+    bench_drift_recovery(bench)
+    bench_laser_odometry(bench)
     bench_map_publication(bench)
     bench_scan_updates(bench)
     bench_ingest_and_rerender(bench)

@@ -2,11 +2,13 @@
 
 Figures:
 - replay of the 10-minute demo bag with recorded posteriors (filter + mapper + planner +
-  outputs) [s] and as a multiple of real time (issue 7 target: >= 20x on 2 cores);
+  outputs) [s] and as a multiple of real time (issue 13 target: >= 40x on 2 cores; issue 7
+  asked for 20x);
 - peak resident memory of a replay of 10 and 60 minutes of simulated driving (the demo floor,
   laps repeated) [MB], each in a fresh process, and the growth per simulated hour against
   what the mapper stores per keyframe: memory must not grow linearly with time beyond the
-  map and keyframes (the map stays the size of the floor; keyframes grow with distance).
+  map and keyframes (the map stays the size of the floor; keyframes grow with distance);
+  issue 13: the 60-minute peak no higher than before its faster matcher (461 MB).
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ def main() -> int:
         ten = _replay_in_child(world.bag, tmp / 'r10')
         bench.add('replay 10 min of demo data', ten['wall_s'], 's',
                   note='recorded posteriors, filter, mapper, planner, all outputs')
-        bench.add('replay speed', ten['duration_s'] / ten['wall_s'], 'x real time', '>= 20')
+        bench.add('replay speed', ten['duration_s'] / ten['wall_s'], 'x real time', '>= 40')
         bench.add('peak RSS, replay of 10 min', ten['peak_mb'], 'MB',
                   note=f'{ten["keyframes"]} keyframes, store {ten["store_mb"]:.1f} MB')
 
@@ -66,6 +68,7 @@ def main() -> int:
                          progress=False)
         long = _replay_in_child(world.bag, tmp / 'rlong')
         bench.add(f'peak RSS, replay of {long_minutes} min', long['peak_mb'], 'MB',
+                  '' if bench.quick else '<= 461',
                   note=f'{long["keyframes"]} keyframes, store {long["store_mb"]:.1f} MB, '
                   f'map {long["map_cells"] / 1e6:.2f} M cells (10 min: '
                   f'{ten["map_cells"] / 1e6:.2f} M)')

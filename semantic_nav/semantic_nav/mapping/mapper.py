@@ -58,12 +58,7 @@ from semantic_nav.mapping.keyframes import Keyframe, is_keyframe, keyframe_point
 from semantic_nav.mapping.loop_search import LoopClosureSearch, LoopHypothesis
 from semantic_nav.mapping.pose_graph import GraphCheckpoint, PoseGraph, sigmas_information
 from semantic_nav.mapping.posterior_timing import PosteriorTiming, ScanRecord
-from semantic_nav.mapping.raycast import (
-    box_tiles,
-    event_footprints,
-    mark_tile_ranges,
-    ranges_touch,
-)
+from semantic_nav.mapping.rendering import apply_event, render_all, render_threads, rerender_moved
 from semantic_nav.mapping.robot_pose import RobotPose, RobotPoseEstimator
 from semantic_nav.mapping.scan import LaserScan2D, beam_lengths, sensor_angles
 from semantic_nav.mapping.scan_matching import MatchResult
@@ -677,11 +672,7 @@ class SemanticMapper:
         return record.store_index
 
     def _apply_live(self, event: int) -> None:
-        boxes = event_footprints(self.store.ev_scan.view[event:event + 1], self.store.scan_kf.view,
-                                 self.store.scan_rel.view, self.store.scan_box.view,
-                                 self._rendered)
-        self.grid.ensure_contains(*boxes[0])
-        self.grid.apply(self.store, np.array([event]), self._rendered)
+        apply_event(self.grid, self.store, event, self._rendered)
 
     # -- keyframes and the pose graph --------------------------------------------------------
     def _maybe_keyframe(self, scan: LaserScan2D, odom: Pose2D, lengths: np.ndarray) -> bool:
@@ -781,55 +772,16 @@ class SemanticMapper:
         """Re-render the grid for new poses (N, 3) of the first N keyframes: only keyframes
         that moved more than the re-render thresholds since they were last rendered, and only
         the tiles their old and new footprints touch (everything when most of the map is
-        dirty). Called after every optimisation; returns the seconds it took."""
-        rr = self.config.rerender
-        old = self._rendered[:len(estimate)]
-        shift = np.hypot(estimate[:, 0] - old[:, 0], estimate[:, 1] - old[:, 1])
-        turn = np.abs(wrap_angle(estimate[:, 2] - old[:, 2]))
-        moved = (shift > rr.translation_threshold) | (turn > rr.rotation_threshold)
-        if not np.any(moved):
-            return 0.0
+        dirty; :func:`~semantic_nav.mapping.rendering.rerender_moved`). :meth:`settle` calls
+        it; returns the seconds it took."""
         start = time.perf_counter()
-        new_rendered = self._rendered.copy()
-        new_rendered[:len(estimate)][moved] = estimate[moved]
-        ev_kf = self.store.event_keyframes()
-        ev_all = np.arange(self.store.num_events, dtype=np.int64)
-        moved_events = ev_all[moved[ev_kf]] if len(ev_kf) else ev_all[:0]
-        if moved_events.size == 0:
-            self._rendered = new_rendered
+        self._rendered, done = rerender_moved(self.grid, self.store, self._rendered, estimate,
+                                              self.config.rerender, self._render_threads())
+        if not done:
             return 0.0
-        st = self.store
-        new_boxes = event_footprints(st.ev_scan.view[moved_events], st.scan_kf.view,
-                                     st.scan_rel.view, st.scan_box.view, new_rendered)
-        old_boxes = event_footprints(st.ev_scan.view[moved_events], st.scan_kf.view,
-                                     st.scan_rel.view, st.scan_box.view, self._rendered)
-        self.grid.ensure_contains(new_boxes[:, 0].min(), new_boxes[:, 1].min(),
-                                  new_boxes[:, 2].max(), new_boxes[:, 3].max())
-        self._rendered = new_rendered
-        shift_bits = int(rr.tile_size).bit_length() - 1
-        h, w = self.grid.shape
-        tiles_shape = ((h + rr.tile_size - 1) // rr.tile_size,
-                       (w + rr.tile_size - 1) // rr.tile_size)
-        g = self.grid
-        dirty = np.zeros(tiles_shape, bool)
-        for boxes in (new_boxes, old_boxes):
-            mark_tile_ranges(box_tiles(boxes, g.origin_x, g.origin_y, g.resolution, shift_bits,
-                                       tiles_shape), dirty)
-        threads = self._render_threads()
-        if dirty.mean() > rr.full_fraction:
-            g.clear()
-            g.apply(st, ev_all, self._rendered, threads=threads)
-            self.stats.full_rerenders += 1
-        else:
-            all_boxes = event_footprints(st.ev_scan.view, st.scan_kf.view, st.scan_rel.view,
-                                         st.scan_box.view, self._rendered)
-            touching = ranges_touch(box_tiles(all_boxes, g.origin_x, g.origin_y, g.resolution,
-                                              shift_bits, tiles_shape), dirty)
-            g.clear_tiles(dirty, shift_bits)
-            g.apply(st, ev_all[touching], self._rendered, tile_mask=dirty,
-                    tile_shift=shift_bits, threads=threads)
         seconds = time.perf_counter() - start
         self.stats.rerenders += 1
+        self.stats.full_rerenders += done == 'full'
         self.stats.rerender_seconds += seconds
         return seconds
 
@@ -841,24 +793,11 @@ class SemanticMapper:
         if use_estimate:
             self._rendered = self.graph.estimate().copy()
             self._rerender_pending = False
-        st = self.store
-        ev_all = np.arange(st.num_events, dtype=np.int64)
-        if ev_all.size:
-            boxes = event_footprints(st.ev_scan.view, st.scan_kf.view, st.scan_rel.view,
-                                     st.scan_box.view, self._rendered)
-            self.grid.ensure_contains(boxes[:, 0].min(), boxes[:, 1].min(), boxes[:, 2].max(),
-                                      boxes[:, 3].max())
-        self.grid.clear()
-        self.grid.apply(st, ev_all, self._rendered, threads=self._render_threads())
+        render_all(self.grid, self.store, self._rendered, self._render_threads())
         return time.perf_counter() - start
 
     def _render_threads(self) -> int:
-        threads = self.config.rerender.threads
-        if threads <= 0:
-            import numba
-
-            threads = numba.get_num_threads()
-        return threads
+        return render_threads(self.config.rerender)
 
     # -- posteriors --------------------------------------------------------------------------
     def add_posterior(self, posterior: PlacePosterior) -> None:

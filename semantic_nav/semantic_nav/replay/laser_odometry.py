@@ -47,7 +47,8 @@ class LaserOdometry:
     def __init__(self, config: MappingConfig, history: int = 5,
                  window: tuple[float, float, float] = (0.5, 0.5, 0.35),
                  max_range: float = 15.0, insert_distance: float = 0.1,
-                 insert_angle: float = np.radians(3.0)):
+                 insert_angle: float = np.radians(3.0), max_points: int = 300,
+                 angle_step: float = np.radians(1.0)):
         self.config = config
         self.history = history
         self.window = window
@@ -55,6 +56,11 @@ class LaserOdometry:
         """[m] travel after which a scan joins the local map ..."""
         self.insert_angle = insert_angle
         """[rad] ... or turn."""
+        self.max_points = max_points
+        """Returns of each scan matched (at most ``scan_matching.max_points``): every scan is
+        matched, so fewer than a keyframe's; ICP refines what the search finds."""
+        self.angle_step = angle_step
+        """[rad] rotation step of the correlative search (ICP refines it)."""
         self.max_range = max_range
         """Returns farther than this [m] are not matched: near structure constrains the motion
         best, and the matcher's likelihood field grows with the square of the extent."""
@@ -74,8 +80,9 @@ class LaserOdometry:
         points = hit_points(scan, lengths, self.config.laser)
         points = thin_points(points[np.hypot(points[:, 0], points[:, 1]) <= self.max_range],
                              sm.point_spacing)
-        if len(points) > sm.max_points:
-            points = points[np.linspace(0, len(points) - 1, sm.max_points).astype(int)]
+        limit = min(self.max_points, sm.max_points)
+        if len(points) > limit:
+            points = points[np.linspace(0, len(points) - 1, limit).astype(int)]
         return points
 
     def _moved_from(self, pose: np.ndarray) -> bool:
@@ -98,7 +105,7 @@ class LaserOdometry:
             sm = self.config.scan_matching
             # a coarse correlative grid (0.1 m) is enough: ICP refines the pose
             result = match(points, self._reference, guess, self.window, 0.1,
-                           0.5 * np.pi / 180.0, sm.icp_iterations, sm.icp_max_distance,
+                           self.angle_step, sm.icp_iterations, sm.icp_max_distance,
                            self.gates)
             if result.accepted:
                 self._pose = result.pose
