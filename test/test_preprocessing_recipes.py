@@ -25,6 +25,7 @@ from semantic_perception.network.preprocessing import (
     preprocess,
     resize_caffe_bilinear,
     resize_pil_bilinear,
+    resize_pil_bilinear_numpy,
     ten_crops,
 )
 
@@ -206,6 +207,8 @@ def test_pil_kernel_is_pil_to_the_pixel():
         rgb = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
         expected = np.asarray(PIL.fromarray(rgb).resize((out[1], out[0]), PIL.BILINEAR))
         np.testing.assert_array_equal(resize_pil_bilinear(rgb, out), expected)
+        # the transcription used without Pillow gives the same pixels
+        np.testing.assert_array_equal(resize_pil_bilinear_numpy(rgb, out), expected)
 
 
 def test_caffe_kernel_is_caffe_io():

@@ -6,7 +6,8 @@ Public API (shared with object_boost; see docs/perception.md):
 * :func:`load_network` -> :class:`NetworkModel` with ``predict(images, mode, batch_size)``
   -> :class:`Prediction` (``prob`` (N, C), ``features`` (N, 4096) = fc7), ``categories``,
   ``spec`` (:class:`InputSpec`), ``forward(batch)`` for preprocessed tensors;
-* :func:`preprocess` (RGB uint8 arrays -> batch), :data:`MODES`;
+* :func:`preprocess` (RGB uint8 arrays -> batch), :data:`MODES`, the reference recipes
+  :data:`RECIPES` (:class:`Recipe`; ``mode='auto'`` picks the weight family's own);
 * :class:`ModelFileError` for every unusable file.
 
 The names are loaded lazily: importing ``semantic_perception.network.errors`` (or this package)
@@ -31,6 +32,7 @@ _EXPORTS = {
     'ARCHITECTURES': 'model', 'PRECISIONS': 'model', 'NetworkModel': 'model',
     'Prediction': 'model', 'detect_vocabulary': 'model', 'load_network': 'model',
     'MODES': 'preprocessing', 'InputSpec': 'preprocessing', 'preprocess': 'preprocessing',
+    'RECIPES': 'preprocessing', 'Recipe': 'preprocessing',
 }
 __all__ = sorted(_EXPORTS)
 

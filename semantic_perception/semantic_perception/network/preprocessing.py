@@ -54,6 +54,11 @@ import torch
 from semantic_perception.images import ImageError
 from semantic_perception.perception_config import MODES
 
+try:  # Pillow comes with matplotlib; without it the same algorithm runs in numpy (slower)
+    from PIL import Image as _PILImage
+except ImportError:  # pragma: no cover - Pillow is installed with the project
+    _PILImage = None
+
 CENTER_CROP_RATIO = 0.875
 
 #: Per-channel BGR mean of the Places205 training set (0-255), used when a Caffe model comes
@@ -219,13 +224,25 @@ def _pil_pass(image: np.ndarray, size: int, axis: int) -> np.ndarray:
 
 
 def resize_pil_bilinear(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """(H, W, C) uint8 -> (h, w, C) uint8, exactly as PIL ``Image.resize((w, h), BILINEAR)``.
+    """(H, W, 3) uint8 -> (h, w, 3) uint8: PIL ``Image.resize((w, h), BILINEAR)``.
 
-    PIL's resampling: a triangle filter whose support grows with the shrink factor (so it
-    averages, antialiased), 22-bit fixed-point weights, the horizontal pass first with its
-    result rounded to 8 bits, then the vertical pass. This is what torchvision's ``Resize``
-    does to PIL images, and therefore what CSAIL's Places365 demo feeds the network.
+    This is what torchvision's ``Resize`` does to PIL images, and therefore what CSAIL's
+    Places365 demo feeds the network. Runs Pillow itself (4x faster than the numpy
+    transcription :func:`resize_pil_bilinear_numpy`, which gives the same pixels and is used
+    when Pillow is missing).
     """
+    if _PILImage is None or image.ndim != 3 or image.shape[2] != 3:
+        return resize_pil_bilinear_numpy(image, size)
+    if image.shape[0] == size[0] and image.shape[1] == size[1]:
+        return image
+    pil = _PILImage.fromarray(np.ascontiguousarray(image))  # (H, W, 3) uint8: RGB
+    return np.asarray(pil.resize((size[1], size[0]), _PILImage.BILINEAR))
+
+
+def resize_pil_bilinear_numpy(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(H, W, C) uint8 -> (h, w, C) uint8, Pillow's bilinear resampling in numpy: a triangle
+    filter whose support grows with the shrink factor (so it averages, antialiased), 22-bit
+    fixed-point weights, one pass per axis with its result rounded to 8 bits."""
     h, w = size
     in_h, in_w = image.shape[:2]
     # Current Pillow (13 here) runs the vertical pass first when the height loses more than
