@@ -1,5 +1,8 @@
 """Malformed classifier and feature files: always a ForestError naming the file, never another
-exception, never code execution; a directory scan skips the bad file and loads the rest."""
+exception, never code execution; a directory scan skips the bad file and loads the rest.
+
+The fuzz is derandomized (the same mutations every run, as test_node_fuzz.py).
+"""
 
 from __future__ import annotations
 
@@ -187,7 +190,7 @@ def originals(forest):
     return [forest_to_bytes(forest), _npz(_arrays(forest))]  # deflated and stored
 
 
-@settings(max_examples=400, deadline=None,
+@settings(max_examples=400, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_fuzzed_forest_files_raise_only_forest_error(tmp_path, originals, data):
@@ -205,7 +208,7 @@ def test_fuzzed_forest_files_raise_only_forest_error(tmp_path, originals, data):
     assert p.shape == (5,) and np.all((p >= 0) & (p <= 1))
 
 
-@settings(max_examples=150, deadline=None,
+@settings(max_examples=150, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_fuzzed_feature_files_raise_only_forest_error(tmp_path, data):
