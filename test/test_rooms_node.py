@@ -26,8 +26,8 @@ def test_worker_segments_off_thread_and_keeps_ids_as_the_grid_grows():
     try:
         worker.submit(smap, None, 1)
         assert worker.idle(30.0)
-        layer, version = worker.take()
-        assert version == 1 and worker.take() is None
+        layer, version, snapshot = worker.take()
+        assert version == 1 and snapshot is smap and worker.take() is None
         assert len(layer.rooms) >= 3 and layer.room_ids.shape == smap.geometry.shape
         ids = {r.id: r.anchor_cell for r in layer.rooms}
         # the same floor on a grid grown by 10 cells to the west and south: same ids
@@ -42,7 +42,7 @@ def test_worker_segments_off_thread_and_keeps_ids_as_the_grid_grows():
             layers=np.pad(smap.layers, pad))
         worker.submit(bigger, None, 2)
         assert worker.idle(30.0)
-        moved, _ = worker.take()
+        moved = worker.take().layer
         for r in moved.rooms:
             if r.id in ids:
                 row, col = ids[r.id]
@@ -57,7 +57,7 @@ def test_worker_segments_off_thread_and_keeps_ids_as_the_grid_grows():
                                                                   np.float32)), None, 3)
         assert worker.idle(30.0)
         worker.submit(smap, None, 4)
-        assert worker.idle(30.0) and worker.take()[1] == 4
+        assert worker.idle(30.0) and worker.take().version == 4
     finally:
         worker.stop()
     assert grid_offset(g, dataclasses.replace(g, origin_x=0.05)) is None
@@ -141,11 +141,17 @@ def test_mapper_node_publishes_and_saves_rooms(ros_context, tmp_path):
         assert spin_until(executor, lambda: rooms and markers and rooms[-1].rooms
                           and node._rooms_version == node.mapper.map_version
                           and not node.room_worker.busy, timeout_s=30.0)
-        assert spin_until(executor, lambda: node.room_worker.idle(0.01)
-                          and node.room_worker.latest[1] == node.mapper.map_version
-                          and not node.publish_rooms() and rooms, timeout_s=30.0)
+        from semantic_perception.ros.conversions import stamp_to_ns
+
+        def final_rooms_arrived() -> bool:
+            worker = node.room_worker
+            return (worker.idle(0.01) and worker.latest.version == node.mapper.map_version
+                    and not node.publish_rooms() and bool(rooms)
+                    and stamp_to_ns(rooms[-1].header.stamp) == worker.latest.map.stamp_ns)
+        assert spin_until(executor, final_rooms_arrived, timeout_s=30.0)
         layer = room_layer_from_msg(rooms[-1])
-        assert layer.geometry.same_grid(node.mapper.snapshot().geometry)
+        # MapMetaData carries the resolution as float32
+        assert layer.geometry.same_grid(node.mapper.snapshot().geometry, tolerance=1e-6)
         assert layer.rooms and all(r.name for r in layer.rooms)
         assert any(r.label is not None for r in layer.rooms)
         assert any(m.type == m.TEXT_VIEW_FACING for m in markers[-1].markers)
@@ -156,7 +162,7 @@ def test_mapper_node_publishes_and_saves_rooms(ros_context, tmp_path):
         from semantic_nav.rooms.files import load_room_layer
         saved = load_room_layer(tmp_path / 'saved' / 'office')
         assert saved is not None and [r.name for r in saved.rooms] == [
-            r.name for r in node.room_worker.latest[0].rooms]
+            r.name for r in node.room_worker.latest.layer.rooms]
     finally:
         executor.shutdown()
         node.destroy_node()

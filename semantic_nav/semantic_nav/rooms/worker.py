@@ -4,14 +4,15 @@
 :meth:`~RoomWorker.submit`, which never waits: the newest request replaces one not yet started.
 A single thread segments each (keeping room ids through ``previous``: a growing grid's new
 origin is handled by the cell offset between the two grids) and labels the rooms; the latest
-result is fetched with :meth:`~RoomWorker.take`. A failing request is reported through
-``on_error`` and the worker goes on with the next one.
+result (:class:`RoomResult`) is fetched with :meth:`~RoomWorker.take`. A failing request is
+reported through ``on_error`` and the worker goes on with the next one.
 """
 
 from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from typing import NamedTuple
 
 from semantic_nav.rooms.labels import DEFAULT_LABEL_CONFIG, PlaceObservations, RoomLabelConfig
 from semantic_nav.rooms.layer import RoomLayer, build_room_layer, free_cells
@@ -30,6 +31,14 @@ def grid_offset(old: GridGeometry, new: GridGeometry) -> tuple[int, int] | None:
     return int(round(dr)), int(round(dc))
 
 
+class RoomResult(NamedTuple):
+    layer: RoomLayer
+    version: int
+    """The caller's map version given to :meth:`RoomWorker.submit`."""
+    map: SemanticMap
+    """The snapshot it was segmented from."""
+
+
 class RoomWorker:
     """Runs segmentation + labels off the caller's thread (module doc)."""
 
@@ -41,8 +50,7 @@ class RoomWorker:
         self.on_error = on_error or (lambda exc: None)
         self._lock = threading.Condition()
         self._pending: tuple[SemanticMap, PlaceObservations | None, int] | None = None
-        self._result: tuple[RoomLayer, int] | None = None
-        self._result_map: SemanticMap | None = None
+        self._result: RoomResult | None = None
         self._taken = -1
         self._previous = None       # (segmentation, geometry) of the last result
         self._stop = False
@@ -59,23 +67,19 @@ class RoomWorker:
             self._pending = (smap, observations, version)
             self._lock.notify()
 
-    def take(self) -> tuple[RoomLayer, int] | None:
-        """(layer, version) of the newest result not taken before, else None."""
+    def take(self) -> RoomResult | None:
+        """The newest result if it was not taken before, else None."""
         with self._lock:
-            if self._result is None or self._result[1] == self._taken:
+            if self._result is None or self._result.version == self._taken:
                 return None
-            self._taken = self._result[1]
+            self._taken = self._result.version
             return self._result
 
     @property
-    def latest(self) -> tuple[RoomLayer, int] | None:
+    def latest(self) -> RoomResult | None:
+        """The newest result, taken or not (None before the first)."""
         with self._lock:
             return self._result
-
-    def latest_with_map(self) -> tuple[RoomLayer, SemanticMap] | None:
-        """(layer, the snapshot it was segmented from) of the newest result, else None."""
-        with self._lock:
-            return None if self._result is None else (self._result[0], self._result_map)
 
     def idle(self, timeout: float | None = None) -> bool:
         """Wait until nothing is pending or running (tests, shutdown); True if idle."""
@@ -89,7 +93,6 @@ class RoomWorker:
             self._pending = None
             self._previous = None
             self._result = None
-            self._result_map = None
             self._taken = -1
 
     def stop(self, timeout: float = 5.0) -> None:
@@ -118,8 +121,7 @@ class RoomWorker:
                 continue
             with self._lock:
                 self._previous = (segmentation, smap.geometry)
-                self._result = (layer, version)
-                self._result_map = smap
+                self._result = RoomResult(layer, version, smap)
                 self.busy = False
                 self.runs += 1
                 self._lock.notify_all()

@@ -470,10 +470,9 @@ class SemanticMapperNode(ManagedNode):
         result = self.room_worker.take()
         if result is None:
             return False
-        layer, _ = result
-        stamp = self.get_clock().now().nanoseconds
-        self._rooms_pub.publish(room_array_msg(layer, stamp))
-        self._room_markers_pub.publish(room_markers(layer, self._colours, stamp))
+        stamp = result.map.stamp_ns          # the map the rooms were segmented from
+        self._rooms_pub.publish(room_array_msg(result.layer, stamp))
+        self._room_markers_pub.publish(room_markers(result.layer, self._colours, stamp))
         self.health.ok('rooms')
         return True
 
@@ -528,12 +527,12 @@ class SemanticMapperNode(ManagedNode):
             response.message = f'could not save to {path}: {type(exc).__name__}: {exc}'
             self.get_logger().error(f'{response.message}\n{traceback.format_exc()}')
             return response
-        rooms = self.room_worker.latest_with_map() if self.room_worker is not None else None
+        rooms = self.room_worker.latest if self.room_worker is not None else None
         if rooms is not None:
             from semantic_nav.rooms.files import save_room_layer
 
             try:
-                save_room_layer(rooms[1], rooms[0], Path(path), flat_first=False)
+                save_room_layer(rooms.map, rooms.layer, Path(path), flat_first=False)
             except (OSError, ValueError) as exc:
                 self.get_logger().error(f'saved the map, but not its rooms: {exc}')
         response.success = True
