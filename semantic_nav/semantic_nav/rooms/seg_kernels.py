@@ -172,28 +172,38 @@ def label_moments(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, n
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def _jamb_kind(obstacle: np.ndarray, r: int, c: int, step: int, jamb: int,
-               max_wall: int) -> int:
-    """What ends a free run at obstacle cell (r, c) (the run lies on the -step side):
-    1 a wall's end in line with the run (obstacle goes on along the row for ``jamb`` cells and
-    is thin across), 2 a thin wall crossing the row, 0 anything else."""
-    h, w = obstacle.shape
-    along = 0
-    cc = c
-    while 0 <= cc < w and obstacle[r, cc] and along <= jamb:
-        along += 1
-        cc += step
+def _thin_across(obstacle: np.ndarray, r: int, c: int, max_wall: int) -> bool:
+    """Whether the obstacle through cell (r, c) is at most ``max_wall`` cells thick along
+    the column on each side of row r (a wall line along the row, not a block)."""
+    h = obstacle.shape[0]
     up = 0
     while r - up - 1 >= 0 and obstacle[r - up - 1, c] and up <= max_wall:
         up += 1
     down = 0
     while r + down + 1 < h and obstacle[r + down + 1, c] and down <= max_wall:
         down += 1
-    thin_across = up <= max_wall and down <= max_wall
-    if along >= jamb and thin_across:
-        return 1
-    if along <= max_wall and not thin_across:
+    return up <= max_wall and down <= max_wall
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _jamb_kind(obstacle: np.ndarray, r: int, c: int, step: int, jamb: int,
+               max_wall: int) -> int:
+    """What ends a free run at obstacle cell (r, c) (the run lies on the -step side):
+    1 a wall's end in line with the run (obstacle goes on along the row for ``jamb`` cells,
+    thin across all along), 2 a wall crossing the row or turning there, 0 anything else."""
+    w = obstacle.shape[1]
+    along = 0
+    cc = c
+    while 0 <= cc < w and obstacle[r, cc] and along <= jamb:
+        along += 1
+        cc += step
+    if not _thin_across(obstacle, r, c, max_wall):
         return 2
+    if along >= jamb:
+        for k in range(1, jamb):
+            if not _thin_across(obstacle, r, c + step * k, max_wall):
+                return 0
+        return 1
     return 0
 
 

@@ -161,7 +161,11 @@ def _segment(free: np.ndarray, resolution: float,
     """(labels, D): (H, W) int32 segment labels (arbitrary ids) and float32 distance [cells]."""
     # small free-standing obstacles (furniture, chair legs, pillars, laser speckle) neither
     # separate rooms nor narrow them: the seeds and the flood see through them
-    passable = free | clutter(free, resolution, config)
+    # free cells no 3x3 block of free cells covers (gaps in a laser map's dotted walls, one or
+    # two cells wide) take no part in the segmentation: they are flooded at the end
+    sealed = cv2.morphologyEx(free.view(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8),
+                              borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
+    passable = sealed | clutter(sealed, resolution, config)
     if config.max_opening_width > 0:
         # doorways in straight thin walls are closed along the wall's line, where a person
         # draws the border; the cut cells are flooded from both sides afterwards
@@ -175,9 +179,10 @@ def _segment(free: np.ndarray, resolution: float,
     dist = _distance(closed)
     seeds = _seeds(dist, resolution, config)
     labels = _grow(closed, dist, seeds)
-    if cut.any():
-        level = np.round(_distance(passable) * LEVELS_PER_CELL).astype(np.int32)
-        level[~passable] = -1
+    reach = passable | free
+    if cut.any() or (free & ~sealed).any():
+        level = np.round(_distance(reach) * LEVELS_PER_CELL).astype(np.int32)
+        level[~reach] = -1
         labels = flood(level, labels)
     if config.hall_split_width > 0:
         labels = _split_halls(labels, dist, resolution, config)
@@ -218,6 +223,11 @@ def _split_halls(labels: np.ndarray, dist: np.ndarray, resolution: float,
     # wide parts; what is left are corridors, narrow rooms and the corners of wide rooms
     near_wide = _distance(~wide)
     hall = (near_wide < rho) & (labels > 0)
+    # only large wide parts are halls (a wider stretch of a corridor is not)
+    n, comp, area = _components(hall)
+    big = area * resolution ** 2 >= config.hall_min_area
+    big[0] = False
+    hall = big[comp]
     rest = (labels > 0) & ~hall
     n, comp, _ = _components(rest)
     if n <= 1:
