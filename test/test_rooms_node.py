@@ -167,3 +167,69 @@ def test_mapper_node_publishes_and_saves_rooms(ros_context, tmp_path):
         executor.shutdown()
         node.destroy_node()
         robot.destroy_node()
+
+
+@pytest.mark.ros
+def test_planner_node_plans_to_rooms_of_the_room_topic(ros_context):
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from nav_msgs.msg import OccupancyGrid, Path
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from semantic_nav_msgs.msg import RoomArray
+    from std_msgs.msg import String
+
+    from semantic_nav.geometry import Pose2D
+    from semantic_nav.planning.examples import START
+    from semantic_nav.ros.conversions import (
+        LATCHED_QOS,
+        LAYER_TOPIC_PREFIX,
+        OCCUPANCY_TOPIC,
+        pose2d_to_msg,
+        semantic_map_to_msgs,
+    )
+    from semantic_nav.ros.mapping_conversions import ROOMS_TOPIC, room_array_msg
+    from semantic_nav.ros.planner_node import SemanticPlannerNode
+
+    smap = office_floor_map()
+    seg = _segmentation(smap)
+    layer = build_room_layer(smap, seg, _observations(smap, seg))
+    planner = SemanticPlannerNode(context=ros_context)
+    tester = Node('room_goal_tester', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(planner)
+    executor.add_node(tester)
+    try:
+        occupancy, layers = semantic_map_to_msgs(smap)
+        occ_pub = tester.create_publisher(OccupancyGrid, OCCUPANCY_TOPIC, LATCHED_QOS)
+        pubs = {n: tester.create_publisher(OccupancyGrid, LAYER_TOPIC_PREFIX + n, LATCHED_QOS)
+                for n in layers}
+        rooms_pub = tester.create_publisher(RoomArray, ROOMS_TOPIC, LATCHED_QOS)
+        pose_pub = tester.create_publisher(PoseWithCovarianceStamped, 'pose', 10)
+        goal_pub = tester.create_publisher(String, 'semantic_goal', 10)
+        paths: list[Path] = []
+        tester.create_subscription(Path, 'plan', paths.append, LATCHED_QOS)
+        occ_pub.publish(occupancy)
+        for name, pub in pubs.items():
+            pub.publish(layers[name])
+        rooms_pub.publish(room_array_msg(layer, smap.stamp_ns))
+        assert spin_until(executor, lambda: planner.planner is not None
+                          and planner.planner.rooms is not None, timeout_s=20.0)
+
+        def send_pose():
+            msg = PoseWithCovarianceStamped()
+            msg.header.frame_id = 'map'
+            msg.pose.pose = pose2d_to_msg(Pose2D(*START))
+            pose_pub.publish(msg)
+
+        assert spin_until(executor, lambda: planner.robot is not None, each=send_pose)
+        assert spin_until(executor, lambda: planner.last_plan is not None
+                          and planner.last_plan.goal_room == 'office_2',
+                          each=lambda: goal_pub.publish(String(data='office_2')),
+                          timeout_s=20.0)
+        end = planner.last_plan.goal_cell
+        assert end == layer.room('office_2').anchor_cell
+        assert spin_until(executor, lambda: paths)
+    finally:
+        executor.shutdown()
+        planner.destroy_node()
+        tester.destroy_node()
