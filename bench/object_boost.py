@@ -2,20 +2,30 @@
 
 Figures:
 - boosting alone (prior of the posterior + eq. 6 + renormalisation), 100 proposals x 1000
-  classes, MAP and soft prior, and the same plus the top-5 before and after [ms] (issue 6
-  target: <= 1 ms);
-- proposal generation on a 640x480 synthetic scene [ms], and proposal recall at IoU 0.7 on
-  synthetic scenes against the same sliding-window grid ranked by its integral-image score
-  alone (the baseline: no edge-group scoring);
-- the whole frame with the real network code: proposals + 100 crops + ImageNet AlexNet
-  (full size, torchvision layout and BVLC CaffeNet, RANDOM weights written in the real file
-  formats -- the speed does not depend on the weight values) + boost [ms], exact float32 and
-  the shipped default precision (auto: bfloat16 on CPUs that compute it natively)
-  (issue 6 target: <= 500 ms).
+  classes, MAP and soft prior, and the same plus the top-5 before and after [ms] (target:
+  <= 1 ms);
+- proposal generation on a 640x480 synthetic scene and on 640x480 noise (the cluttered worst
+  case) [ms], and proposal recall at IoU 0.7 on synthetic scenes against the same
+  sliding-window grid ranked by its integral-image score alone (the baseline);
+- per ImageNet AlexNet (torchvision layout and BVLC CaffeNet, full size, RANDOM weights written
+  in the real file formats and loaded with the real loaders -- the speed does not depend on
+  the weight values), all float32:
+  * the tuning steps, each against its alternative in the same run: CNN ms per crop at each
+    batch size, 2 vs 1 threads, channels-last vs contiguous memory, Caffe's LRN as a banded
+    matrix product vs shifted adds, per-crop recipe vs the former squeeze warp;
+  * whole frames (proposals + crops + CNN + boost) in the three modes: exact per-crop as it
+    was (squeeze, batch 50, stock layers), exact batched (the reference recipe, the best
+    batch size: the default), shared trunk; targets (issue 17) <= 800 ms exact and
+    <= 150 ms shared trunk, with the speed-ups between them;
+  * agreement of the shared trunk with exact per-crop classification on the proposals of
+    synthetic scenes: top-1, top-5 (exact top-1 among the shared trunk's top 5; target
+    >= 90 %), before and after the kitchen boost. With random weights this measures the
+    approximation of the features, not what trained weights would give.
 """
 
 from __future__ import annotations
 
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -39,6 +49,179 @@ def _recall(boxes_per_scene, objects_per_scene, limit: int) -> float:
     return hit / total
 
 
+def _random_weights(folder: Path, family: str) -> Path:
+    """Full-size random ImageNet AlexNet weights in the real file format of ``family``."""
+    import torch
+
+    from semantic_perception.network.caffe_io import write_caffemodel
+    from semantic_perception.network.synthetic import random_alexnet_state_dict, random_caffenet
+    if family == 'torchvision':
+        path = folder / 'alexnet-owt-random.pth'
+        torch.save(random_alexnet_state_dict(1000, seed=0), path)
+    else:
+        path = folder / 'caffenet-random.caffemodel'
+        write_caffemodel(random_caffenet(1000, seed=0), path)
+    return path
+
+
+def _interleaved(fns: dict, repeat: int) -> dict[str, tuple[float, float]]:
+    """{name: (wall median [s], CPU median [s])}: the functions run in turn each round, so
+    load from other processes falls on all of them alike (as bench/planner.py does)."""
+    for fn in fns.values():
+        fn()                                   # warm-up
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeat):
+        for name, fn in fns.items():
+            w, c = time.perf_counter(), time.process_time()
+            fn()
+            cpu[name].append(time.process_time() - c)
+            wall[name].append(time.perf_counter() - w)
+    return {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in fns}
+
+
+def _agreement(exact: np.ndarray, other: np.ndarray) -> tuple[float, float, float]:
+    """(top-1 agreement, exact top-1 within other's top-5, mean top-5 overlap) [%]."""
+    from object_boost.boost import top_k
+    e5, o5 = top_k(exact, 5)[0], top_k(other, 5)[0]
+    top1 = float(np.mean(e5[:, 0] == o5[:, 0]))
+    in5 = float(np.mean([e5[i, 0] in o5[i] for i in range(len(e5))]))
+    overlap = float(np.mean([len(set(e5[i]) & set(o5[i])) / 5 for i in range(len(e5))]))
+    return top1 * 100, in5 * 100, overlap * 100
+
+
+def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> None:
+    """Exact per-crop (today's way) vs exact batched vs shared trunk for one weight family,
+    with the measured tuning steps (batch size, threads, memory format, LRN, recipe)."""
+    import copy
+
+    import torch
+
+    from object_boost.boost import boost
+    from object_boost.classifier import (
+        IMAGENET_BGR_MEAN,
+        AlexNetClassifier,
+        ClassifierSpec,
+        imagenet_categories,
+        load_classifier,
+    )
+    from object_boost.detector import ObjectBooster, crop_boxes
+    from object_boost.proposals import propose
+    from semantic_perception.network import load_network
+    from semantic_perception.network.preprocessing import preprocess
+
+    settings, det = config.proposals, config.detections
+    image = scenes[0]
+    crops = crop_boxes(image, propose(image, settings).boxes, det.context)
+    n = len(crops)
+    exact = load_classifier(ClassifierSpec(weights, precision='float32'))
+    model, recipe = exact.model, exact.recipe
+
+    # -- tuning steps, each against its alternative in this run (interleaved) ---------------
+    from object_boost.crop_recipes import recipe_batch
+    batch = recipe_batch(crops, model.spec, recipe)
+    rounds = max(2, reps // 2)
+
+    def batched(size):
+        def run():
+            for start in range(0, n, size):
+                model.forward(batch[start:start + size])
+        return run
+    sizes = (25, 50, 100) if bench.quick else (10, 25, 50, 100)
+    sweep = _interleaved({size: batched(size) for size in sizes}, rounds)
+    per_crop = {size: wall * 1e3 / n for size, (wall, _) in sweep.items()}
+    best = min(per_crop, key=per_crop.get)
+    bench.add(f'{name}: CNN per crop, best batch size {best}', per_crop[best], 'ms',
+              note=', '.join(f'batch {k}: {v:.2f}' for k, v in per_crop.items()))
+    chunk = batch[:best]
+
+    def threads(count):
+        def run():
+            torch.set_num_threads(count)
+            model.forward(chunk)
+            torch.set_num_threads(2)
+        return run
+    t = _interleaved({1: threads(1), 2: threads(2)}, rounds)
+    bench.add(f'{name}: 2 threads vs 1, speed-up', t[1][0] / t[2][0], 'x',
+              note=f'{t[1][0] * 1e3 / len(chunk):.2f} / {t[2][0] * 1e3 / len(chunk):.2f} ms '
+                   'per crop (wall; the other helpers share the cores)')
+    plain = copy.deepcopy(model.network).to(memory_format=torch.contiguous_format)
+    nchw = chunk.contiguous()
+
+    def contiguous():
+        with torch.inference_mode():
+            plain(nchw)
+    t = _interleaved({'nhwc': lambda: model.forward(chunk), 'nchw': contiguous}, rounds)
+    bench.add(f'{name}: channels-last vs contiguous memory, speed-up',
+              t['nchw'][0] / t['nhwc'][0], 'x')
+    if family == 'caffe':
+        from semantic_perception.network.architectures import CaffeLRN
+        stock = load_network(weights, architecture='caffe', vocabulary=None)
+        assert any(isinstance(m, CaffeLRN) for m in stock.network.modules())
+        t = _interleaved({'band': lambda: model.forward(chunk),
+                          'stock': lambda: stock.forward(chunk)}, rounds)
+        bench.add(f'{name}: banded-matrix LRN vs shifted adds, whole net speed-up',
+                  t['stock'][0] / t['band'][0], 'x', note='same values')
+    t = _interleaved({'fast': lambda: recipe_batch(crops, model.spec, recipe),
+                      'perception': lambda: preprocess(crops, model.spec, recipe),
+                      'squeeze': lambda: preprocess(crops, model.spec, 'squeeze')}, rounds)
+    bench.add(f'{name}: preprocessing of {n} crops, recipe {recipe}', t['fast'][0] * 1e3, 'ms',
+              note=f"perception package's preprocess: {t['perception'][0] * 1e3:.0f} ms; "
+                   f"squeeze (OpenCV warp, the former default): {t['squeeze'][0] * 1e3:.0f} ms")
+
+    # -- the three modes, whole frames -------------------------------------------------------
+    categories = imagenet_categories()
+    today_model = load_network(weights, architecture='caffe' if family == 'caffe' else
+                               'torchvision_alexnet', vocabulary=None, precision='float32',
+                               mean=IMAGENET_BGR_MEAN if family == 'caffe' else None)
+    today = AlexNetClassifier(today_model, categories, 50, 'squeeze')
+    shared = load_classifier(ClassifierSpec(weights, precision='float32',
+                                            inference='shared_trunk', batch_size=best,
+                                            trunk_sides=config.classifier.trunk_sides))
+    exact.batch_size = best
+    modes = {'exact per-crop, today (squeeze, batch 50, stock layers)':
+             ObjectBooster(today, priors, settings, det, batch_size=50),
+             f'exact batched (recipe {recipe}, batch {best})':
+             ObjectBooster(exact, priors, settings, det, batch_size=best),
+             'shared trunk (long sides ' + ', '.join(map(str, shared.trunk.sides)) + ' px)':
+             ObjectBooster(shared, priors, settings, det, batch_size=best)}
+    timed = _interleaved({label: (lambda b=booster: b.detect(image, place='kitchen'))
+                          for label, booster in modes.items()}, reps)
+    labels = list(modes)
+    targets = ['', '<= 800', '<= 150']
+    for label, target in zip(labels, targets):
+        wall, cpu = timed[label]
+        bench.add(f'{name} frame: {label}', wall * 1e3, 'ms', target,
+                  note=f'{n} boxes: proposals + crops + CNN + boost, float32; CPU '
+                       f'{cpu * 1e3:.0f} ms')
+    bench.add(f'{name}: speed-up exact batched / today',
+              timed[labels[0]][0] / timed[labels[1]][0], 'x', note='interleaved runs')
+    bench.add(f'{name}: speed-up shared trunk / exact batched',
+              timed[labels[1]][0] / timed[labels[2]][0], 'x', note='interleaved runs')
+
+    # -- agreement of the shared trunk with exact per-crop classification -------------------
+    before_e, before_s, after_e, after_s = [], [], [], []
+    kitchen = priors.row('kitchen')
+    for scene in scenes:
+        boxes = propose(scene, settings).boxes
+        e = exact.predict(crop_boxes(scene, boxes, det.context))
+        s = shared.predict_boxes(scene, boxes, det.context)
+        before_e.append(e)
+        before_s.append(s)
+        after_e.append(boost(e, kitchen))
+        after_s.append(boost(s, kitchen))
+    boxes_total = sum(len(b) for b in before_e)
+    for stage, (e, s) in (('classifier', (before_e, before_s)),
+                          ('after kitchen boost', (after_e, after_s))):
+        top1, in5, overlap = _agreement(np.concatenate(e), np.concatenate(s))
+        bench.add(f'{name} shared trunk vs exact, {stage}: top-1 agreement', top1, '%',
+                  note=f'{boxes_total} boxes of {len(scenes)} synthetic scenes, RANDOM weights')
+        bench.add(f'{name} shared trunk vs exact, {stage}: top-5 agreement', in5, '%',
+                  '>= 90' if stage == 'classifier' else '',
+                  note=f"exact top-1 among the shared trunk's top 5; top-5 sets overlap "
+                       f'{overlap:.0f} %')
+
+
 def main() -> int:
     bench = Bench('object_boost', __doc__)
     import cv2
@@ -46,7 +229,6 @@ def main() -> int:
     from object_boost.boost import boost, top_k
     from object_boost.classifier import imagenet_categories
     from object_boost.config import load_object_boost_config
-    from object_boost.detector import ObjectBooster
     from object_boost.priors import build_place_priors, load_prior_table
     from object_boost.proposals import (
         candidate_boxes,
@@ -118,36 +300,17 @@ def main() -> int:
 
     import torch
 
-    from object_boost.classifier import ClassifierSpec, load_classifier
-    from object_boost.detector import crop_boxes
-    from semantic_perception.network.caffe_io import write_caffemodel
-    from semantic_perception.network.synthetic import random_alexnet_state_dict, random_caffenet
-
     torch.set_num_threads(2)
-    crops = crop_boxes(image, propose(image, settings).boxes, config.detections.context)
+    objects_scenes = [make_scene(seed)[0] for seed in range(2 if bench.quick else 5)]
+    noise = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    bench.add('proposals, 640x480 uniform noise (cluttered worst case)', time_call(
+        lambda: propose(noise, settings), repeat=reps) * 1e3, 'ms',
+        note=f'at most {settings.max_groups} edge groups (22.7 s before the cap and the '
+             'compiled score)')
     with tempfile.TemporaryDirectory() as tmp:
-        tv = Path(tmp) / 'alexnet-owt-random.pth'
-        torch.save(random_alexnet_state_dict(1000, seed=0), tv)
-        caffe = Path(tmp) / 'caffenet-random.caffemodel'
-        write_caffemodel(random_caffenet(1000, seed=0), caffe)
-        for weights, name in ((tv, 'torchvision AlexNet'), (caffe, 'CaffeNet')):
-            from semantic_perception.network.model import resolve_precision
-            for precision in ('float32', 'auto'):   # auto: the shipped default
-                classifier = load_classifier(ClassifierSpec(weights, batch_size=100,
-                                                            precision=precision))
-                booster = ObjectBooster(classifier, priors, settings, config.detections,
-                                        batch_size=100)
-                label = precision if precision != 'auto' else \
-                    f'default (auto -> {resolve_precision("auto")})'
-                bench.add(f'{name} {label}: {len(crops)} crops classified',
-                          time_call(lambda c=classifier: c.predict(crops), repeat=reps) * 1e3,
-                          'ms', note='random weights, real loader and preprocessing')
-                bench.add(f'frame, {name} {label}: proposals + 100 crops + CNN + boost',
-                          time_call(lambda b=booster: b.detect(image, place='kitchen'),
-                                    repeat=reps) * 1e3, 'ms',
-                          '<= 500' if precision == 'auto' else '',
-                          note='the shipped default' if precision == 'auto' else
-                          'exact float32 (the 500 ms target is for the default)')
+        for family, name in (('torchvision', 'torchvision AlexNet'), ('caffe', 'CaffeNet')):
+            weights = _random_weights(Path(tmp), family)
+            _cnn_figures(bench, name, family, weights, objects_scenes, config, priors, reps)
     print(f'(timed at {time.strftime("%Y-%m-%d %H:%M")}; the machine may be shared)')
     return bench.report()
 
