@@ -52,6 +52,26 @@ def test_furnished_floors_stay_close(seed):
     assert recall >= 0.9 and precision >= 0.9, (recall, precision)
 
 
+@pytest.mark.parametrize('seed', range(3))
+def test_dotted_walls_of_a_laser_map(seed):
+    """Walls seen by a laser are one cell thick and dotted: the gaps neither join rooms nor
+    cut corridors into pieces."""
+    import cv2
+
+    floor = random_floor(seed)
+    rng = np.random.default_rng(seed)
+    grown = cv2.dilate(floor.free.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    inside = cv2.dilate(floor.free.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
+    free = grown & inside                        # walls thinned from 3 cells to 1
+    rows, cols = np.nonzero(inside & ~free)
+    pick = rng.random(len(rows)) < 0.2
+    free[rows[pick], cols[pick]] = True          # and a fifth of their cells missing
+    seg = segment_rooms(free, floor.resolution)
+    recall, precision = recall_precision(floor.rooms, seg.labels * (floor.rooms > 0))
+    assert recall >= 0.96 and precision >= 0.95, (recall, precision)
+    assert len(seg.rooms) == len(floor.kinds)
+
+
 def test_two_rooms_are_split_at_the_door():
     seg = segment_rooms(two_rooms(), RES)
     assert [r.id for r in seg.rooms] == [1, 2]
