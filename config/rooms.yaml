@@ -35,3 +35,13 @@ segmentation:
   max_cells: 40000000          # refuse larger grids (as the mapper's grid.max_cells)
   max_work_cells: 4000000      # a bigger map (bounding box of its free cells) is segmented on
                                # coarser cells, then refined at full resolution
+
+# Room labels (semantic_nav.rooms.labels; docs/rooms.md, "Room labels"): a room is labelled from
+# the place posteriors taken while the robot was inside it, else from its cells' labels, else
+# not at all.
+labels:
+  door_margin: 0.6             # [m] a posterior taken closer than this to the room's border
+                               # weighs less (linearly; the filter lags behind a door)
+  min_visit_weight: 3.0        # summed weight of the posteriors a room needs to be labelled
+                               # from them (else from its cells)
+  min_labelled_fraction: 0.2   # share of its cells the cell layer must label for that

@@ -146,3 +146,25 @@ def test_room_layer_joins_segmentation_labels_and_doors():
     assert abs(layer.door_cell(door, 2)[1] - 29) == 1
     with pytest.raises(ValueError, match='segmentation'):
         build_room_layer(_map(10, 10), seg, obs)
+
+
+def test_label_config_is_the_labels_section_of_rooms_yaml(tmp_path):
+    from semantic_nav.rooms import load_room_config
+    from semantic_nav.rooms.labels import DEFAULT_LABEL_CONFIG, load_label_config
+    from semantic_perception.common.config import ConfigError
+
+    assert load_label_config() == DEFAULT_LABEL_CONFIG        # the shipped file
+    path = tmp_path / 'rooms.yaml'
+    path.write_text('version: 1\nlabels:\n  door_margin: 1.0\n')
+    assert load_label_config(path).door_margin == 1.0
+    assert load_room_config(path).max_door_width > 0          # the section is known
+    path.write_text('version: 1\nlabels:\n  door_margn: 1.0\n')
+    with pytest.raises(ConfigError, match='door_margn'):
+        load_label_config(path)
+    with pytest.raises(ConfigError, match='door_margn'):
+        load_room_config(path)                                 # a typo fails everywhere
+    path.write_text('version: 1\nlabels:\n  min_labelled_fraction: 1.5\n')
+    with pytest.raises(ConfigError, match='min_labelled_fraction'):
+        load_label_config(path)
+    path.write_text('version: 1\n')
+    assert load_label_config(path) == DEFAULT_LABEL_CONFIG

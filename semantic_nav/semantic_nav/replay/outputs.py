@@ -95,13 +95,14 @@ def _rooms(result: ReplayResult, config: ReplayConfig, smap, directory: Path) ->
     the room layer beside the map (NAME.rooms.*)."""
     from semantic_nav.rooms import load_room_config
     from semantic_nav.rooms.files import save_room_layer
+    from semantic_nav.rooms.labels import load_label_config
     from semantic_nav.rooms.layer import room_layer_from_map
     from semantic_nav.rooms.observations import mapper_observations
     from semantic_perception.common.config import ConfigError
 
     try:
         layer = room_layer_from_map(smap, mapper_observations(result.mapper),
-                                    segmentation_config=load_room_config())
+                                    load_label_config(), segmentation_config=load_room_config())
     except (ValueError, ConfigError) as exc:
         result.notes.append(f'no room layer: {exc}')
         return

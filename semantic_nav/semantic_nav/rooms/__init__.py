@@ -4,6 +4,7 @@
 (docs/rooms.md).
 """
 
+from semantic_nav.rooms import labels as _labels  # noqa: F401  (registers rooms.yaml: labels)
 from semantic_nav.rooms.seg_config import RoomConfig, load_room_config
 from semantic_nav.rooms.segmentation import (
     Door,

@@ -19,16 +19,21 @@ Two kinds of evidence, in this order of preference:
 
 A room with neither is *unlabelled* (label ``None``, confidence 0), never a guess. The label is
 the distribution's most probable class and the confidence its probability.
+
+The parameters are the ``labels`` section of ``config/rooms.yaml`` (:func:`load_label_config`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy import ndimage
 
+from semantic_nav.rooms.seg_config import CONFIG_NAME, OTHER_SECTIONS, parse_room_config
 from semantic_nav.semantic_map import UNKNOWN, GridGeometry
+from semantic_perception.common.config import ConfigNode, find_config, load_config_file
 
 SOURCE_VISITS = 'visits'
 SOURCE_CELLS = 'cells'
@@ -54,6 +59,34 @@ class RoomLabelConfig:
 
 
 DEFAULT_LABEL_CONFIG = RoomLabelConfig()
+
+
+def parse_label_config(node: ConfigNode) -> RoomLabelConfig:
+    """Validate the ``labels`` mapping of rooms.yaml (ConfigError naming the key)."""
+    node.require_mapping()
+    node.reject_unknown([f.name for f in fields(RoomLabelConfig)])
+    d = DEFAULT_LABEL_CONFIG
+    return RoomLabelConfig(
+        door_margin=node.get_float('door_margin', d.door_margin, min=0.0, max=100.0,
+                                   min_inclusive=False),
+        min_visit_weight=node.get_float('min_visit_weight', d.min_visit_weight, min=0.0,
+                                        max=1e6, min_inclusive=False),
+        min_labelled_fraction=node.get_float('min_labelled_fraction',
+                                             d.min_labelled_fraction, min=0.0, max=1.0,
+                                             min_inclusive=False))
+
+
+# rooms.yaml's parser validates this section too (a typo anywhere in the file fails at once)
+OTHER_SECTIONS['labels'] = parse_label_config
+
+
+def load_label_config(path: str | os.PathLike | None = None) -> RoomLabelConfig:
+    """The ``labels`` section of ``path`` (default: the shipped rooms.yaml), the whole file
+    validated; the defaults when the section is absent."""
+    root = load_config_file(find_config(CONFIG_NAME) if path is None else path)
+    parse_room_config(root)
+    node = root.mapping('labels', required=False)
+    return DEFAULT_LABEL_CONFIG if node is None else parse_label_config(node)
 
 
 @dataclass(frozen=True, eq=False)

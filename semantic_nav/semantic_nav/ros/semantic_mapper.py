@@ -226,6 +226,7 @@ class SemanticMapperNode(ManagedNode):
 
     def _configure_rooms(self, labels) -> None:
         from semantic_nav.rooms import load_room_config
+        from semantic_nav.rooms.labels import load_label_config
         from semantic_nav.rooms.worker import RoomWorker
 
         self._colours = labels.colours
@@ -234,10 +235,11 @@ class SemanticMapperNode(ManagedNode):
         if not self.params['rooms']:
             return
         config = load_room_config(self.params['rooms_config_file'] or None)
+        label_config = load_label_config(self.params['rooms_config_file'] or None)
         self._rooms_pub = self.create_publisher(RoomArray, ROOMS_TOPIC, LATCHED_QOS)
         self._room_markers_pub = self.create_publisher(MarkerArray, ROOM_MARKERS_TOPIC,
                                                        LATCHED_QOS)
-        self.room_worker = RoomWorker(config, on_error=self._on_room_error)
+        self.room_worker = RoomWorker(config, label_config, on_error=self._on_room_error)
         self.create_timer(min(self.params['publish_period'], 1.0), self.publish_rooms)
 
     def _on_room_error(self, exc: Exception) -> None:   # from the worker thread
