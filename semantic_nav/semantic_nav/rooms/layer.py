@@ -130,12 +130,16 @@ class RoomLayer:
         if len(door.cells) == 0:
             return None
         mid = door.cells[len(door.cells) // 2]
-        inside = np.argwhere(self.room_ids == room_id)
-        if not len(inside):
-            return None
-        d = np.abs(inside - mid).max(axis=1)
-        best = inside[np.argmin(d)]
-        return int(best[0]), int(best[1])
+        h, w = self.geometry.shape
+        for reach in (8, max(h, w)):       # near the door first, the whole grid if need be
+            r0, c0 = max(int(mid[0]) - reach, 0), max(int(mid[1]) - reach, 0)
+            window = self.room_ids[r0:int(mid[0]) + reach + 1, c0:int(mid[1]) + reach + 1]
+            inside = np.argwhere(window == room_id)
+            if len(inside):
+                inside += (r0, c0)
+                best = inside[np.argmin(np.abs(inside - mid).max(axis=1))]
+                return int(best[0]), int(best[1])
+        return None
 
 
 def free_cells(smap: SemanticMap) -> np.ndarray:
