@@ -168,3 +168,21 @@ def test_label_config_is_the_labels_section_of_rooms_yaml(tmp_path):
         load_label_config(path)
     path.write_text('version: 1\n')
     assert load_label_config(path) == DEFAULT_LABEL_CONFIG
+
+
+@pytest.mark.parametrize('shape, known', [((0, 0), False), ((1, 1), True), ((30, 40), False)])
+def test_degenerate_maps_give_an_empty_room_layer(shape, known):
+    """An empty map, a map of one cell, a map that is all unknown: no rooms, no crash."""
+    from semantic_nav.rooms.layer import room_layer_from_map
+    from semantic_nav.rooms.observations import PlaceObservations
+
+    h, w = shape
+    labels = MapLabels(NAMES, NAMES, np.zeros((3, 3), np.uint8), np.full(3, 1 / 3))
+    smap = SemanticMap(GridGeometry(RES, 0.0, 0.0, w, h), labels,
+                       np.full((h, w), -3.0, np.float32), np.full((h, w), known),
+                       np.zeros((3, h, w), np.float32))
+    obs = PlaceObservations([(0.05, 0.05)], [(0.2, 0.7, 0.1)])
+    layer = room_layer_from_map(smap, obs)
+    assert layer.rooms == () and layer.doors == ()
+    assert layer.class_grid().shape == (h, w) and not (layer.class_grid() >= 0).any()
+    assert layer.room_at(0.05, 0.05) is None

@@ -146,6 +146,8 @@ def room_depth(room_ids: np.ndarray, resolution: float) -> np.ndarray:
     room (walls, doors, other rooms, unknown space); 0 outside rooms."""
     room_ids = np.asarray(room_ids)
     depth = np.zeros(room_ids.shape, np.float64)
+    if room_ids.size == 0:
+        return depth
     for index, box in enumerate(ndimage.find_objects(room_ids), start=1):
         if box is None:
             continue

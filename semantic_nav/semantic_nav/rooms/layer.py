@@ -163,7 +163,7 @@ def build_room_layer(smap: SemanticMap, segmentation,
     by_id = {lab.room_id: lab for lab in labels}
     room_name = room_names(labels, names)
     depth = room_depth(room_ids, g.resolution)
-    boxes = ndimage.find_objects(room_ids)
+    boxes = ndimage.find_objects(room_ids) if room_ids.size else []
     doors_of: dict[int, list[int]] = {}
     doors = []
     for d in segmentation.doors:
