@@ -51,11 +51,13 @@ def test_worker_segments_off_thread_and_keeps_ids_as_the_grid_grows():
         # a failing request is reported and the worker goes on
         errors = []
         worker.on_error = errors.append
-        worker.submit(dataclasses.replace(smap, geometry=dataclasses.replace(
-            g, width=0, height=0), occupancy=np.zeros((0, 0), np.float32),
-            occupancy_known=np.zeros((0, 0), bool), layers=np.zeros((len(smap.labels), 0, 0),
-                                                                  np.float32)), None, 3)
+        from semantic_nav.rooms.labels import PlaceObservations
+
+        wrong = PlaceObservations(np.zeros((1, 2)), np.full((1, 2), 0.5))   # 2 classes, not 5
+        worker.submit(smap, wrong, 3)
         assert worker.idle(30.0)
+        assert len(errors) == 1 and 'classes' in str(errors[0])
+        assert worker.take() is None            # the failed request gave no result
         worker.submit(smap, None, 4)
         assert worker.idle(30.0) and worker.take().version == 4
     finally:
