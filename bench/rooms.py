@@ -4,6 +4,7 @@ our own; runtime per map.
 ```
 .venv/bin/python bench/rooms.py --data ../shared/data/room-segmentation   # [--quick]
 .venv/bin/python bench/rooms.py            # no data: generated floors only (says so)
+.venv/bin/python bench/rooms.py --segmentation-only ...   # without the room-label replays
 ```
 
 The data directory holds ``NAME.png`` (plain), ``NAME_furnitures.png`` and
@@ -187,6 +188,8 @@ def main() -> int:
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument('--data', default=os.environ.get('SEMANTIC_NAV_ROOM_DATA'),
                      help='directory of the room-segmentation benchmark maps')
+    pre.add_argument('--segmentation-only', action='store_true',
+                     help='skip the room-label section (bench/rooms_labels.py: replays)')
     args, rest = pre.parse_known_args()
     sys.argv = [sys.argv[0], *rest]
     bench = Bench('rooms', __doc__.splitlines()[0])
@@ -196,7 +199,10 @@ def main() -> int:
         benchmark_maps(bench, Path(args.data), config)
     else:
         print('no --data directory: the Bormann et al. benchmark maps are skipped')
-    add_label_accuracy(bench)
+    if args.segmentation_only:
+        print('--segmentation-only: the room-label section is skipped')
+    else:
+        add_label_accuracy(bench)
     return bench.report()
 
 

@@ -25,7 +25,7 @@ segmentation:
   max_clutter_area: 1.0        # [m2] free-standing obstacles up to this size (furniture, pillars,
                                # laser speckle) are seen through: they never separate rooms
   clutter_max_length: 0.6      # [m] ... if no longer than this (any shape)
-  clutter_min_thickness: 0.3   # [m] ... or at least this thick (long thin ones are walls)
+  clutter_min_thickness: 0.45  # [m] ... or at least this thick (long thin ones are walls)
   attach_distance: 0.5         # [m] isolated free specks this close to a room join it (else 0)
   corridor_min_elongation: 3.0 # area / width^2 of a corridor at least this ...
   corridor_max_width: 3.0      # [m] ... and its widest free width at most this

@@ -60,7 +60,7 @@ class RoomConfig:
     a wall) are seen through: they neither separate nor narrow rooms."""
     clutter_max_length: float = 0.6
     """[m] a free-standing obstacle no longer than this is clutter whatever its shape ..."""
-    clutter_min_thickness: float = 0.3
+    clutter_min_thickness: float = 0.45
     """[m] ... a longer one only if at least this thick (a thin one is a wall)."""
     attach_distance: float = 0.5
     """[m] how far an isolated free speck may lie from a room and still join it."""
