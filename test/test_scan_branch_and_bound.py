@@ -72,6 +72,13 @@ def test_branch_and_bound_finds_the_exhaustive_best_on_random_cases(seed):
         if fast.score > full.runner_up:
             # the best pose is unique here (a tie could pick another)
             np.testing.assert_allclose(fast.pose, full.pose, atol=1e-12)
+        # a runner-up searched only within a margin of the best: the same, or both bounded
+        full = search(grid, query, centre, window, step, 'exhaustive', (10, 2), margin=0.05)
+        fast = search(grid, query, centre, window, step, 'bnb', (10, 2), margin=0.05)
+        assert (fast.runner_up, fast.runner_up_is_bound) == (full.runner_up,
+                                                             full.runner_up_is_bound)
+        if fast.runner_up_is_bound:
+            assert fast.runner_up == pytest.approx(0.95 * fast.score)
 
 
 def test_branch_and_bound_needs_a_fraction_of_the_evaluations_on_a_real_scan():

@@ -96,11 +96,13 @@ def _block_score(grid, size, rows, cols, t, dj, di):
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def _exhaustive(grid, rows, cols, half_x, half_y, ex):
+def _exhaustive(grid, rows, cols, half_x, half_y, floor_total, ex):
     """(best total, t, j, i, evaluations) over every pose outside the exclusion ``ex`` (see
-    :func:`_excluded`); the first best in (t, j, i) order."""
-    best = -1.0
+    :func:`_excluded`) whose total exceeds ``floor_total`` (total -1 if none); the first best
+    in (t, j, i) order."""
+    best = floor_total
     bt = bj = bi = 0
+    found = False
     evaluations = 0
     for t in range(rows.shape[0]):
         for j in range(-half_y, half_y + 1):
@@ -112,6 +114,9 @@ def _exhaustive(grid, rows, cols, half_x, half_y, ex):
                 if total > best:
                     best = total
                     bt, bj, bi = t, j, i
+                    found = True
+    if not found:
+        return -1.0, 0, 0, 0, evaluations
     return best, bt, bj, bi, evaluations
 
 
@@ -301,6 +306,9 @@ class SearchResult:
     score: float
     runner_up: float
     evaluations: int
+    runner_up_is_bound: bool = False
+    """True when no distinct pose scored above the floor (1 - margin) × best: ``runner_up``
+    is then that floor, an upper bound of the runner-up."""
 
 
 def levels_for(half_x: int, half_y: int) -> int:
@@ -312,13 +320,16 @@ def levels_for(half_x: int, half_y: int) -> int:
 
 def search(grid: LikelihoodGrid, query: np.ndarray, centre: np.ndarray,
            window: tuple[float, float, float], angle_step: float, method: str = 'bnb',
-           distinct: tuple[float, int] | None = None) -> SearchResult:
+           distinct: tuple[float, int] | None = None, margin: float = 1.0) -> SearchResult:
     """Best pose of ``query`` (N, 2) [m] within ``window`` (±x [m], ±y [m], ±θ [rad]) of
     ``centre`` [x, y, θ], at the grid's resolution and ``angle_step`` [rad].
 
     ``method``: ``'bnb'`` (branch and bound) or ``'exhaustive'``; both give the same best
     score. ``distinct`` = (radius [cells], angle steps): also find the best score among the
-    poses farther than that from the best one (ambiguity: a corridor has a ridge).
+    poses farther than that from the best one (ambiguity: a corridor has a ridge), looking
+    only above (1 - ``margin``) × the best score: below, it is reported as that floor (the
+    runner-up is at most that, so the margin at least ``margin``), which prunes most of the
+    second search when all a gate needs to know is whether the margin reaches ``margin``.
     """
     if method not in ('bnb', 'exhaustive'):
         raise ValueError(f'method {method!r}: expected bnb or exhaustive')
@@ -332,19 +343,22 @@ def search(grid: LikelihoodGrid, query: np.ndarray, centre: np.ndarray,
     rows, cols = grid.query_cells(query, float(centre[0]), float(centre[1]), thetas)
     levels = levels_for(half_x, half_y)
 
-    def best(ex):
+    def best(floor_total, ex):
         if method == 'exhaustive':
-            return _exhaustive(grid.field, rows, cols, half_x, half_y, ex)
+            return _exhaustive(grid.field, rows, cols, half_x, half_y, floor_total, ex)
         return _branch_and_bound(grid.stack(levels), levels, rows, cols, half_x, half_y,
-                                 -1.0, ex)
+                                 floor_total, ex)
 
-    total, t, j, i, evaluations = best(np.array([0, 0, 0, 0, -1], np.int64))
+    total, t, j, i, evaluations = best(-1.0, np.array([0, 0, 0, 0, -1], np.int64))
     pose = np.array([centre[0] + i * res, centre[1] + j * res, thetas[t]])
     runner_up = math.nan
     if distinct is not None:
         radius, steps = distinct
-        second, _, _, _, more = best(np.array([t, j, i, int(math.floor(radius * radius)),
-                                               int(steps)], np.int64))
+        floor_total = (1.0 - margin) * total if 0.0 < margin < 1.0 else -1.0
+        second, _, _, _, more = best(floor_total, np.array(
+            [t, j, i, int(math.floor(radius * radius)), int(steps)], np.int64))
         evaluations += more
-        runner_up = max(second, 0.0) / n
+        bounded = second < 0 <= floor_total
+        runner_up = max(floor_total if bounded else second, 0.0) / n
+        return SearchResult(pose, max(total, 0.0) / n, runner_up, int(evaluations), bounded)
     return SearchResult(pose, max(total, 0.0) / n, runner_up, int(evaluations))

@@ -232,9 +232,10 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
                         f'{MAX_FIELD_CELLS}')
     found = search(reference.likelihood_grid(resolution), query, guess, window, angle_step,
                    distinct=(DISTINCT_CELLS, DISTINCT_STEPS) if gates.min_score_margin > 0
-                   else None)
+                   else None, margin=gates.min_score_margin)
     seed, score = found.pose, found.score
-    # NaN when no margin is asked for (sequential matching): nothing to gate on
+    # NaN when no margin is asked for (sequential matching): nothing to gate on; a lower
+    # bound (>= the gate's margin) when no distinct pose scored within it
     margin = math.nan if math.isnan(found.runner_up) else \
         (score - found.runner_up) / score if score > 0 else 0.0
     pose, hessian = icp(query, reference, seed, icp_iterations, icp_max_distance)
@@ -255,7 +256,8 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
     if weakest < gates.degeneracy_ratio:
         return _refused('degenerate', None, f'degenerate (weakest direction {weakest:.3g} < '
                         f'{gates.degeneracy_ratio})', **result)
-    if gates.min_score_margin > 0 and not margin >= gates.min_score_margin:
+    if gates.min_score_margin > 0 and not found.runner_up_is_bound and \
+            not margin >= gates.min_score_margin:
         return _refused('ambiguous', None, f'ambiguous (score margin {margin:.3f} < '
                         f'{gates.min_score_margin})', **result)
     return MatchResult(True, **result)
