@@ -144,12 +144,12 @@ def _rp(pair) -> str:
 
 def print_published_table(results: dict, times: list[float], n_maps: int) -> None:
     """Our mean recall / precision per map set beside the published figures."""
-    print(f'\n{"method":<26}{"plain R / P %":>15}{"furnished R / P %":>19}{"runtime s":>11}')
+    print(f'\n{"method":<32}{"plain R / P %":>15}{"furnished R / P %":>19}{"runtime s":>11}')
     for method, fig in PUBLISHED.items():
-        print(f'{method + " (published)":<26}{_rp(fig["plain"]):>15}'
+        print(f'{method + " (published)":<32}{_rp(fig["plain"]):>15}'
               f'{_rp(fig["furnished"]):>19}{fig["runtime"]:>11.1f}')
     ours = {k: np.mean(v, axis=0) if v else (float('nan'),) * 2 for k, v in results.items()}
-    print(f'{f"this ({n_maps} maps)":<26}{_rp(ours["plain"]):>15}{_rp(ours["furnished"]):>19}'
+    print(f'{f"this ({n_maps} maps)":<32}{_rp(ours["plain"]):>15}{_rp(ours["furnished"]):>19}'
           f'{float(np.max(times)):>11.3f} (max)\n')
 
 
@@ -176,6 +176,20 @@ def benchmark_generated(bench: Bench, config: RoomConfig) -> None:
               f'<= {MAX_RUNTIME_S}')
 
 
+def benchmark_huge(bench: Bench, config: RoomConfig) -> None:
+    """One 4000 x 4000 (16 M cells) open map with scattered wall pieces: the coarse path."""
+    rng = np.random.default_rng(0)
+    free = np.ones((4000, 4000), bool)
+    for _ in range(300):
+        r, c = rng.integers(0, 3900, 2)
+        free[r:r + rng.integers(1, 80), c:c + 3] = False
+    start = time.perf_counter()
+    seg = segment_rooms(free, RESOLUTION, config)
+    seconds = time.perf_counter() - start
+    print(f'huge open map (16 M cells): {len(seg.rooms)} room(s) in {seconds:.1f} s')
+    bench.add('huge open map (16 M cells)', seconds, 's', '', f'{len(seg.rooms)} room(s)')
+
+
 def add_label_accuracy(bench: Bench) -> None:
     """The room-label section (room-label accuracy and map-area accuracy on the room layer,
     demo and generated floors; issue 15 item 4): ``bench/rooms_labels.py``."""
@@ -194,7 +208,12 @@ def main() -> int:
     sys.argv = [sys.argv[0], *rest]
     bench = Bench('rooms', __doc__.splitlines()[0])
     config = RoomConfig()
+    start = time.perf_counter()
+    segment_rooms(random_floor(0).free, RESOLUTION, config)   # load the compiled kernels
+    print(f'first call (loads or compiles the numba kernels): {time.perf_counter() - start:.2f} s')
     benchmark_generated(bench, config)
+    if not bench.quick:
+        benchmark_huge(bench, config)
     if args.data:
         benchmark_maps(bench, Path(args.data), config)
     else:
