@@ -162,6 +162,34 @@ def test_ids_persist_when_a_far_part_of_the_map_changes():
     assert second.next_id >= first.next_id
 
 
+@pytest.mark.parametrize('seed', range(3))
+def test_ids_persist_while_the_floor_is_explored(seed):
+    """The map grows from west to east: a room keeps its id once it has been fully seen, and
+    the corridor (seen in part from the start) keeps its id all along."""
+    floor = random_floor(seed)
+    w = floor.free.shape[1]
+    corridor = next(k for k, v in floor.kinds.items() if v == 'corridor')
+    seen: dict[int, int] = {}
+    corridor_ids = []
+    previous = None
+    for frac in (0.3, 0.45, 0.6, 0.75, 0.9, 1.0):
+        free = floor.free.copy()
+        free[:, int(w * frac):] = False
+        seg = segment_rooms(free, floor.resolution, previous=previous)
+        for g in np.unique(floor.rooms[:, :int(w * frac)]):
+            cells = floor.rooms == g
+            if g == 0 or cells[:, int(w * frac):].any():
+                continue                                  # not seen in full yet
+            rid = int(np.bincount(seg.labels[cells]).argmax())
+            assert seen.setdefault(int(g), rid) == rid, (frac, g)
+        cells = (floor.rooms == corridor) & free
+        corridor_ids.append(int(np.bincount(seg.labels[cells]).argmax()))
+        previous = seg
+    assert len(seen) == len(floor.kinds)                 # at the end all are seen
+    assert len(set(corridor_ids)) == 1
+    assert len(set(seen.values())) == len(seen)           # no id given to two rooms
+
+
 def test_ids_persist_when_the_grid_grows():
     floor = random_floor(3)
     first = segment_rooms(floor.free, floor.resolution)

@@ -25,7 +25,7 @@ cell coordinates are (row, col); areas in m², lengths in m.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -82,8 +82,6 @@ class RoomSegmentation:
     """[m/cell]."""
     next_id: int = 1
     """The id the next new room gets (ids are never reused within a sequence of calls)."""
-    origin_cell: tuple[int, int] = field(default=(0, 0))
-    """Reserved: (row, col) of this grid's cell (0, 0) in a common frame (see ``offset``)."""
 
     def room(self, room_id: int) -> Room:
         for r in self.rooms:
