@@ -172,9 +172,10 @@ def label_moments(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, n
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def _thin_across(obstacle: np.ndarray, r: int, c: int, max_wall: int) -> bool:
-    """Whether the obstacle through cell (r, c) is at most ``max_wall`` cells thick along
-    the column on each side of row r (a wall line along the row, not a block)."""
+def _across(obstacle: np.ndarray, r: int, c: int, max_wall: int) -> int:
+    """Thickness [cells] along the column of the obstacle through cell (r, c), or
+    ``3 * max_wall`` if it reaches more than ``max_wall`` cells beyond row r on a side (a
+    crossing wall, a block)."""
     h = obstacle.shape[0]
     up = 0
     while r - up - 1 >= 0 and obstacle[r - up - 1, c] and up <= max_wall:
@@ -182,29 +183,34 @@ def _thin_across(obstacle: np.ndarray, r: int, c: int, max_wall: int) -> bool:
     down = 0
     while r + down + 1 < h and obstacle[r + down + 1, c] and down <= max_wall:
         down += 1
-    return up <= max_wall and down <= max_wall
+    if up > max_wall or down > max_wall:
+        return 3 * max_wall
+    return up + down + 1
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
 def _jamb_kind(obstacle: np.ndarray, r: int, c: int, step: int, jamb: int,
                max_wall: int) -> int:
     """What ends a free run at obstacle cell (r, c) (the run lies on the -step side):
-    1 a wall's end in line with the run (obstacle goes on along the row for ``jamb`` cells,
-    thin across all along), 2 a wall crossing the row or turning there, 0 anything else."""
+    1 a straight wall's end in line with the run (obstacle goes on along the row for ``jamb``
+    cells, thin across and not widening: not a pillar), 2 a wall crossing the row or turning
+    there, 0 anything else."""
     w = obstacle.shape[1]
+    tip = _across(obstacle, r, c, max_wall)
+    if tip > 2 * max_wall:
+        return 2
     along = 0
     cc = c
     while 0 <= cc < w and obstacle[r, cc] and along <= jamb:
         along += 1
         cc += step
-    if not _thin_across(obstacle, r, c, max_wall):
-        return 2
-    if along >= jamb:
-        for k in range(1, jamb):
-            if not _thin_across(obstacle, r, c + step * k, max_wall):
-                return 0
-        return 1
-    return 0
+    if along < jamb:
+        return 0
+    widen = max(2, max_wall // 2)      # a rounded, anti-aliased end; a pillar widens more
+    for k in range(1, jamb):
+        if _across(obstacle, r, c + step * k, max_wall) > tip + widen:
+            return 0
+    return 1
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
