@@ -172,16 +172,22 @@ def label_moments(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, n
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def _across(obstacle: np.ndarray, r: int, c: int, max_wall: int) -> int:
-    """Thickness [cells] along the column of the obstacle through cell (r, c), or
-    ``3 * max_wall`` if it reaches more than ``max_wall`` cells beyond row r on a side (a
+def _ob(obstacle: np.ndarray, r: int, c: int) -> bool:
+    """Obstacle at (r, c); outside the grid counts as free (nothing known there)."""
+    h, w = obstacle.shape
+    return 0 <= r < h and 0 <= c < w and obstacle[r, c]
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _across(obstacle: np.ndarray, r: int, c: int, pr: int, pc: int, max_wall: int) -> int:
+    """Thickness [steps of (pr, pc)] of the obstacle through cell (r, c), or
+    ``3 * max_wall`` if it reaches more than ``max_wall`` steps beyond it on a side (a
     crossing wall, a block)."""
-    h = obstacle.shape[0]
     up = 0
-    while r - up - 1 >= 0 and obstacle[r - up - 1, c] and up <= max_wall:
+    while _ob(obstacle, r - (up + 1) * pr, c - (up + 1) * pc) and up <= max_wall:
         up += 1
     down = 0
-    while r + down + 1 < h and obstacle[r + down + 1, c] and down <= max_wall:
+    while _ob(obstacle, r + (down + 1) * pr, c + (down + 1) * pc) and down <= max_wall:
         down += 1
     if up > max_wall or down > max_wall:
         return 3 * max_wall
@@ -189,69 +195,81 @@ def _across(obstacle: np.ndarray, r: int, c: int, max_wall: int) -> int:
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def _jamb_kind(obstacle: np.ndarray, r: int, c: int, step: int, jamb: int,
-               max_wall: int) -> int:
-    """What ends a free run at obstacle cell (r, c) (the run lies on the -step side):
-    1 a straight wall's end in line with the run (obstacle goes on along the row for ``jamb``
-    cells, thin across and not widening: not a pillar), 2 a wall crossing the row or turning
-    there, 0 anything else."""
-    w = obstacle.shape[1]
-    tip = _across(obstacle, r, c, max_wall)
+def _jamb_kind(obstacle: np.ndarray, r: int, c: int, dr: int, dc: int, pr: int, pc: int,
+               jamb: int, max_wall: int) -> int:
+    """What ends a free run at obstacle cell (r, c), the run coming from the -(dr, dc) side:
+    1 a straight wall's end in line with the run (obstacle goes on along (dr, dc) for
+    ``jamb`` steps, thin across (pr, pc) and not widening: not a pillar), 2 a wall crossing
+    the line or turning there, 0 anything else."""
+    tip = _across(obstacle, r, c, pr, pc, max_wall)
     if tip > 2 * max_wall:
         return 2
     along = 0
-    cc = c
-    while 0 <= cc < w and obstacle[r, cc] and along <= jamb:
+    while _ob(obstacle, r + along * dr, c + along * dc) and along <= jamb:
         along += 1
-        cc += step
     if along < jamb:
         return 0
     widen = max(2, max_wall // 2)      # a rounded, anti-aliased end; a pillar widens more
     for k in range(1, jamb):
-        if _across(obstacle, r, c + step * k, max_wall) > tip + widen:
+        if _across(obstacle, r + k * dr, c + k * dc, pr, pc, max_wall) > tip + widen:
             return 0
     return 1
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def _row_openings(obstacle: np.ndarray, min_gap: int, max_gap: int, jamb: int,
-                  max_wall: int, out: np.ndarray) -> None:
+def _line_openings(obstacle: np.ndarray, r: int, c: int, dr: int, dc: int, pr: int, pc: int,
+                   min_gap: int, max_gap: int, jamb: int, max_wall: int,
+                   out: np.ndarray) -> None:
+    """The openings on the line of cells from (r, c) along (dr, dc) to the grid's edge."""
     h, w = obstacle.shape
-    for r in range(1, h - 1):
-        c = 0
-        while c < w:
-            if obstacle[r, c]:
-                c += 1
-                continue
-            c0 = c
-            while c < w and not obstacle[r, c]:
-                c += 1
-            c1 = c - 1                     # free run c0..c1
-            n = c1 - c0 + 1
-            if c0 == 0 or c1 == w - 1 or n < min_gap or n > max_gap:
-                continue
-            left = _jamb_kind(obstacle, r, c0 - 1, -1, jamb, max_wall)
-            right = _jamb_kind(obstacle, r, c1 + 1, 1, jamb, max_wall)
-            # a wall's end on at least one side, a wall's end or a crossing wall on the other
-            if left > 0 and right > 0 and (left == 1 or right == 1):
-                for cc in range(c0, c1 + 1):
-                    out[r, cc] = True
+    while 0 <= r < h and 0 <= c < w:
+        if obstacle[r, c]:
+            r += dr
+            c += dc
+            continue
+        r0, c0 = r, c
+        n = 0
+        while 0 <= r < h and 0 <= c < w and not obstacle[r, c]:
+            r += dr
+            c += dc
+            n += 1
+        if not (0 <= r < h and 0 <= c < w) or not _ob(obstacle, r0 - dr, c0 - dc):
+            continue                       # the run reaches the grid's edge
+        if n < min_gap or n > max_gap:
+            continue
+        before = _jamb_kind(obstacle, r0 - dr, c0 - dc, -dr, -dc, pr, pc, jamb, max_wall)
+        after = _jamb_kind(obstacle, r, c, dr, dc, pr, pc, jamb, max_wall)
+        # a wall's end on at least one side, a wall's end or a crossing wall on the other
+        if before > 0 and after > 0 and (before == 1 or after == 1):
+            for k in range(n):
+                out[r0 + k * dr, c0 + k * dc] = True
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _openings(obstacle: np.ndarray, along_rows: bool, min_gap: int, max_gap: int, jamb: int,
+              max_wall: int, out: np.ndarray) -> None:
+    h, w = obstacle.shape
+    if along_rows:
+        for r in range(h):
+            _line_openings(obstacle, r, 0, 0, 1, 1, 0, min_gap, max_gap, jamb, max_wall, out)
+    else:
+        for c in range(w):
+            _line_openings(obstacle, 0, c, 1, 0, 0, 1, min_gap, max_gap, jamb, max_wall, out)
 
 
 def wall_openings(obstacle: np.ndarray, min_gap: int, max_gap: int, jamb: int,
                   max_wall: int) -> np.ndarray:
     """(H, W) bool free cells of openings in thin straight walls along rows and columns.
 
-    An opening is a run of ``min_gap``..``max_gap`` free cells along a row (column) between
-    the end of a straight wall in line with it (at least ``jamb`` obstacle cells continue the
-    row, at most ``max_wall`` cells thick across) and another such end or a wall crossing the
-    row (at most ``max_wall`` thick along it).
-    The runs of all rows (columns) of a wall's thickness are returned: closing them closes
-    the doorway along the wall's line.
+    An opening is a run of ``min_gap``..``max_gap`` free cells along a row or a column
+    between the end of a straight wall in line with it (at least ``jamb`` obstacle cells
+    continue the line, at most ``max_wall`` cells thick across, not widening) and another
+    such end or a wall crossing or turning there. The runs of all lines of a wall's thickness
+    are returned: closing them closes the doorway along the wall's line. (Diagonal lines were
+    tried: on the benchmark maps they cut more wrong than right.)
     """
     obstacle = np.ascontiguousarray(obstacle, dtype=np.bool_)
     out = np.zeros(obstacle.shape, np.bool_)
-    _row_openings(obstacle, min_gap, max_gap, jamb, max_wall, out)
-    out_t = np.zeros(obstacle.shape[::-1], np.bool_)
-    _row_openings(np.ascontiguousarray(obstacle.T), min_gap, max_gap, jamb, max_wall, out_t)
-    return out | out_t.T
+    _openings(obstacle, True, min_gap, max_gap, jamb, max_wall, out)
+    _openings(obstacle, False, min_gap, max_gap, jamb, max_wall, out)
+    return out
