@@ -118,6 +118,37 @@ def _traced(module, example, optimize: bool):
         return torch.jit.optimize_for_inference(frozen) if optimize else frozen
 
 
+def _parallel_ops(module, x) -> tuple[int, int]:
+    """(kernels, parallel kernels) run by one forward pass, counted at torch's dispatcher: a
+    convolution or matrix product, or an operation on more than 32768 elements (torch's grain
+    size), is an OpenMP parallel region that wakes the other threads -- with PASSIVE threads
+    a wake-up each, on shared cores a scheduling delay each."""
+    import torch
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    heavy = ('convolution', 'mm', 'addmm', 'linear', 'mkldnn')
+    counts = [0, 0]
+
+    class Count(TorchDispatchMode):
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            out = func(*args, **(kwargs or {}))
+            name = str(func)
+            if any(v in name for v in ('view', 'slice', 'permute', 'reshape', 'as_strided',
+                                       'alias', 'detach', 't.default', 'expand')):
+                return out
+            first = next((a for a in args if isinstance(a, torch.Tensor)), None)
+            counts[0] += 1
+            if any(h in name for h in heavy) or (first is not None and first.numel() > 32768):
+                counts[1] += 1
+            return out
+
+    with torch.inference_mode():
+        module(x)  # warm-up: cached tensors (the LRN window) are built once
+        with Count():
+            module(x)
+    return counts[0], counts[1]
+
+
 def bench_float32_techniques(bench: Bench, repeat: int, quick: bool) -> dict:
     """Single-image and batched float32 forward: each technique paired with plain eager torch
     (the baseline) so that both see the same load from other processes."""
@@ -193,6 +224,11 @@ def bench_float32_techniques(bench: Bench, repeat: int, quick: bool) -> dict:
                   'ms', note=f'{median(base_t) / median(t1):.2f}x plain eager (2 threads)')
     bench.add('  baseline: plain eager torch (stock layers, NCHW, no_grad)',
               median(base_all) * 1e3, 'ms', note=f'best {min(base_all) * 1e3:.1f} ms')
+    for label, module, x in (("the project's layers", ours, x1c), ('plain eager', naive, x1)):
+        ops, big = _parallel_ops(module, x)
+        bench.add(f'operations per single-image forward: {label}', big, 'parallel',
+                  note=f'of {ops} kernels: convolutions, matrix products and operations on '
+                  'more than 32768 elements (parallel regions: fewer = fewer thread wake-ups)')
 
     batch_variants = variants[2:] if quick else variants
     base_all = []

@@ -107,10 +107,18 @@ def test_lrn_before_pool_order_is_kept(batch):
     torch.testing.assert_close(prob, ref_prob, rtol=1e-4, atol=1e-6)
 
 
-def test_caffe_lrn_matches_torch():
+@pytest.mark.parametrize('size, alpha, beta, k', [(5, 1e-4, 0.75, 1.0), (3, 1e-2, 0.5, 2.0),
+                                                   (1, 1e-3, 0.75, 1.0)])
+@pytest.mark.parametrize('channels_last', [False, True])
+def test_caffe_lrn_matches_torch(size, alpha, beta, k, channels_last):
     x = torch.randn(2, 12, 9, 9) * 30
-    ours = CaffeLRN(5, 1e-4, 0.75, 1.0)(x)
-    torch.testing.assert_close(ours, torch.nn.LocalResponseNorm(5, 1e-4, 0.75, 1.0)(x))
+    if channels_last:
+        x = x.contiguous(memory_format=torch.channels_last)
+    lrn = CaffeLRN(size, alpha, beta, k)
+    ours = lrn(x)
+    torch.testing.assert_close(ours, torch.nn.LocalResponseNorm(size, alpha, beta, k)(x))
+    assert ours.is_contiguous(memory_format=torch.channels_last) == channels_last
+    assert torch.equal(lrn(x), ours)  # the cached window gives the same result again
 
 
 def test_prototxt_supplies_structure_for_weights_only_files(tmp_path, net, batch, original):
@@ -282,3 +290,31 @@ def test_category_count_mismatch_names_both_files(tmp_path, net):
     cats.write_text('kitchen\noffice\n')
     with pytest.raises(ModelFileError, match=r'cats.txt: 2 categories but the network .*205'):
         load_network(weights, categories=cats)
+
+
+def test_conv_relu_pairs_run_fused_and_exact():
+    from semantic_perception.network.architectures import Conv2dReLU
+    conv = torch.nn.Conv2d(8, 16, 3, padding=1, groups=2)
+    fused = Conv2dReLU.from_conv(conv)
+    x = (torch.randn(2, 8, 11, 11) * 5).contiguous(memory_format=torch.channels_last)
+    with torch.inference_mode():
+        assert torch.equal(fused(x), torch.relu(conv(x)))
+    # with gradients wanted it is the two-step form (the fused operation has no autograd)
+    xg = x.clone().requires_grad_(True)
+    fused(xg).sum().backward()
+    assert xg.grad is not None and xg.grad.shape == x.shape
+
+
+def test_chain_fuses_conv_relu_and_keeps_the_feature_blob(net, batch):
+    from semantic_perception.network.architectures import Conv2dReLU
+    chain = build_caffe_chain(net)
+    assert sum(isinstance(m, Conv2dReLU) for m in chain.body) == 5
+    assert chain.names[chain.feature_after] == 'relu7'
+    # blob conv5 is the output of the in-place relu5 (Caffe): the fused layer's output
+    conv5 = build_caffe_chain(net, feature_blob='conv5')
+    assert isinstance(conv5.body[conv5.feature_after], Conv2dReLU)
+    with torch.inference_mode():
+        x = batch.contiguous(memory_format=torch.channels_last)
+        prob, feature = conv5(x)
+        assert feature.shape[1:] == (16, 13, 13) and feature.min() >= 0
+        torch.testing.assert_close(prob, chain(x)[0])

@@ -5,13 +5,17 @@ Both modules map a (N, 3, H, W) float batch to ``(prob, features)``: ``prob`` (N
 the softmax output and ``features`` (N, D) the activation of the penultimate fully connected
 layer after its ReLU (``fc7``, D = 4096 for the real networks).
 
-Inference-only speed-ups that leave the outputs bit-identical:
+Inference-only speed-ups (float32 outputs equal to float rounding):
   * a ReLU directly before a max-pooling is applied after it (max and ReLU commute), on a
     4x smaller tensor;
-  * ReLUs run in place;
-  * :class:`CaffeLRN` sums the squared window with shifted adds instead of a 3-D average
-    pooling (same formula as Caffe, ~3x faster; equal to torch's LocalResponseNorm to
-    float rounding).
+  * ReLUs run in place, and a convolution followed by a ReLU runs as one oneDNN operation
+    (:class:`Conv2dReLU`);
+  * :class:`CaffeLRN` computes ``k + alpha / n * (window sum of x^2)`` as one 1x1
+    convolution with a banded (C, C) weight: four operations instead of torch's 3-D average
+    pooling or a dozen shifted adds. Each elementwise operation is a parallel region that
+    wakes the other OpenMP thread; with sleeping (PASSIVE) threads, and more so on shared
+    cores, those wake-ups rather than the arithmetic dominate a single-image forward pass
+    (``bench/perception.py``).
 """
 
 from __future__ import annotations
@@ -35,26 +39,72 @@ _TRAINING_ONLY = ('Data', 'ImageData', 'MemoryData', 'WindowData', 'HDF5Data', '
 
 class CaffeLRN(nn.Module):
     """Caffe's ACROSS_CHANNELS local response normalisation:
-    ``y = x / (k + alpha / n * sum_{window of n channels} x^2) ** beta``."""
+    ``y = x / (k + alpha / n * sum_{window of n channels} x^2) ** beta``; x (N, C, H, W) in
+    either memory format (y keeps it)."""
 
     def __init__(self, size: int = 5, alpha: float = 1e-4, beta: float = 0.75, k: float = 1.0):
         super().__init__()
         if size < 1 or size % 2 == 0:
             raise ValueError(f'LRN local_size must be odd and positive, got {size}')
         self.size, self.alpha, self.beta, self.k = size, alpha, beta, k
+        self._window: dict[tuple, tuple[torch.Tensor, torch.Tensor]] = {}
+
+    def window(self, channels: int, dtype: torch.dtype, device: torch.device
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+        """1x1 convolution weight (C, C, 1, 1) = alpha / n on the band |i - j| <= (n - 1) / 2
+        (zero padding at the ends, as Caffe) and bias (C,) = k."""
+        key = (channels, dtype, device)
+        cached = self._window.get(key)
+        if cached is None:
+            idx = torch.arange(channels, device=device)
+            band = (idx[:, None] - idx[None, :]).abs() <= (self.size - 1) // 2
+            weight = (band.to(torch.float64) * (self.alpha / self.size)).to(dtype)
+            bias = torch.full((channels,), self.k, dtype=dtype, device=device)
+            cached = self._window[key] = (weight.reshape(channels, channels, 1, 1), bias)
+        return cached
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        squared = x * x
-        channels = x.shape[1]
-        half = (self.size - 1) // 2
-        padded = F.pad(squared, (0, 0, 0, 0, half, half))
-        window = padded[:, 0:channels].clone()
-        for offset in range(1, self.size):
-            window += padded[:, offset:offset + channels]
-        return x * window.mul_(self.alpha / self.size).add_(self.k).pow_(-self.beta)
+        weight, bias = self.window(x.shape[1], x.dtype, x.device)
+        scale = F.conv2d(x * x, weight, bias)
+        return scale.pow_(-self.beta).mul_(x)
 
     def extra_repr(self) -> str:
         return f'size={self.size}, alpha={self.alpha}, beta={self.beta}, k={self.k}'
+
+
+class Conv2dReLU(nn.Conv2d):
+    """``relu(conv2d(x))`` as one operation: oneDNN's convolution with a ReLU post-op
+    (``torch.ops.mkldnn._convolution_pointwise``, what torch's own compiler emits on CPUs) --
+    one parallel region instead of two; in channels-last memory (the networks') bit-identical
+    to the two-step form, which it falls back to where that operation is unavailable (another
+    device, a torch without oneDNN) and when gradients are wanted.
+    The parameters are an ``nn.Conv2d``'s (same state_dict keys)."""
+
+    _fused_ok: dict[tuple, bool] = {}
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        key = (x.device.type, x.dtype)
+        # eager inference only: the fused operation has no autograd formula, and a traced
+        # graph (torch.jit) gets the two-step form, which its own passes can fuse
+        plain = torch.jit.is_tracing() or (torch.is_grad_enabled() and (
+            self.weight.requires_grad or x.requires_grad))
+        if x.device.type == 'cpu' and self.padding_mode == 'zeros' and not plain and \
+                self._fused_ok.get(key, True):
+            try:
+                return torch.ops.mkldnn._convolution_pointwise(
+                    x, self.weight, self.bias, list(self.padding), list(self.stride),
+                    list(self.dilation), self.groups, 'relu', [], '')
+            except (RuntimeError, AttributeError, NotImplementedError):
+                Conv2dReLU._fused_ok[key] = False  # not in this build: the two-step form
+        return torch.relu_(super().forward(x))
+
+    @classmethod
+    def from_conv(cls, conv: nn.Conv2d) -> Conv2dReLU:
+        fused = cls(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride,
+                    conv.padding, conv.dilation, conv.groups, conv.bias is not None,
+                    conv.padding_mode)
+        fused.weight, fused.bias = conv.weight, conv.bias
+        return fused
 
 
 class Softmax32(nn.Module):
@@ -101,18 +151,20 @@ class TorchvisionAlexNet(nn.Module):
                  hidden: int = 4096, in_channels: int = 3):
         super().__init__()
         c1, c2, c3, c4, c5 = widths
+        # torchvision's layers and indices; the convolutions carry their ReLU (Conv2dReLU),
+        # the ReLU modules stay so that the layout (and split_network users) are unchanged
         self.features = nn.Sequential(
-            nn.Conv2d(in_channels, c1, kernel_size=11, stride=4, padding=2),
+            Conv2dReLU(in_channels, c1, kernel_size=11, stride=4, padding=2),
             nn.ReLU(inplace=True),
             nn.MaxPool2d(kernel_size=3, stride=2),
-            nn.Conv2d(c1, c2, kernel_size=5, padding=2),
+            Conv2dReLU(c1, c2, kernel_size=5, padding=2),
             nn.ReLU(inplace=True),
             nn.MaxPool2d(kernel_size=3, stride=2),
-            nn.Conv2d(c2, c3, kernel_size=3, padding=1),
+            Conv2dReLU(c2, c3, kernel_size=3, padding=1),
             nn.ReLU(inplace=True),
-            nn.Conv2d(c3, c4, kernel_size=3, padding=1),
+            Conv2dReLU(c3, c4, kernel_size=3, padding=1),
             nn.ReLU(inplace=True),
-            nn.Conv2d(c4, c5, kernel_size=3, padding=1),
+            Conv2dReLU(c4, c5, kernel_size=3, padding=1),
             nn.ReLU(inplace=True),
             nn.MaxPool2d(kernel_size=3, stride=2),
         )
@@ -131,11 +183,10 @@ class TorchvisionAlexNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         f, c = self.features, self.classifier
-        x = torch.relu_(f[2](f[0](x)))       # conv1, pool1, relu1 (pool/relu commute)
-        x = torch.relu_(f[5](f[3](x)))       # conv2, pool2, relu2
-        x = torch.relu_(f[6](x))
-        x = torch.relu_(f[8](x))
-        x = torch.relu_(f[12](f[10](x)))     # conv5, pool5, relu5
+        x = f[2](f[0](x))                    # conv1 + relu1 (one operation), pool1
+        x = f[5](f[3](x))                    # conv2 + relu2, pool2
+        x = f[8](f[6](x))                    # conv3 + relu3, conv4 + relu4
+        x = f[12](f[10](x))                  # conv5 + relu5, pool5
         x = torch.flatten(self.avgpool(x), 1)
         x = torch.relu_(c[1](x))             # fc6 (dropout is identity at inference)
         features = torch.relu_(c[4](x))      # fc7
@@ -322,9 +373,27 @@ def build_caffe_chain(net: CaffeNet, input_size: tuple[int, int] | None = None,
         raise ModelFileError(source, f'feature blob {feature_blob!r} not found')
     if not isinstance(modules[-1][1], Softmax32):
         modules.append(('prob', Softmax32()))
+    modules, feature_after = _fuse_conv_relu(modules, feature_after)
     modules, feature_after = _pool_before_relu(modules, feature_after)
     chain = CaffeChainNet(modules, feature_after, tuple(input_size), feature_blob)
     return chain.eval()
+
+
+def _fuse_conv_relu(modules: list[tuple[str, nn.Module]], feature_after: int
+                    ) -> tuple[list[tuple[str, nn.Module]], int]:
+    """Convolution -> ReLU pairs as one :class:`Conv2dReLU` (named after the convolution)
+    unless the convolution's own output is the feature."""
+    out: list[tuple[str, nn.Module]] = []
+    new_feature = -1
+    for i, (name, module) in enumerate(modules):
+        prev = out[-1][1] if out else None
+        if type(module) is nn.ReLU and type(prev) is nn.Conv2d and feature_after != i - 1:
+            out[-1] = (out[-1][0], Conv2dReLU.from_conv(prev))
+        else:
+            out.append((name, module))
+        if i == feature_after:
+            new_feature = len(out) - 1
+    return out, new_feature
 
 
 def _pool_before_relu(modules: list[tuple[str, nn.Module]], feature_after: int
