@@ -1,19 +1,21 @@
 """Room segmentation of an occupancy map: free space split into rooms at doors.
 
-Method (docs/rooms.md, "Segmentation"): the distance transform ``D`` of the free space (the
-distance of each free cell to the nearest non-free one) is thresholded at every level
-``t = T, T-1, ..., 0`` cells, ``T`` being half of ``RoomConfig.max_door_width``. The connected
-components of ``D > t`` form a merge tree from the top level down: where two parts of free
-space first join at level ``t``, the passage between them is about ``2 t`` wide. Each part is
-kept as a room of its own when it is wider than the passage (its largest ``D`` at least
-``min_width_ratio`` times ``t``) and still large at that erosion (``min_core_area``); parts
-that fail the test (alcoves, furniture gaps, laser noise) merge into their neighbour. Parts
-joined by passages wider than ``max_door_width`` are never separated, so a corridor stays one
-room unless a door-like narrowing crosses it. The kept parts are the seeds of a watershed on
-``-D`` over all free cells: each cell goes to the seed it reaches along the widest path, so
-borders fall on the narrowest cells between two seeds, the door lines. This is the
-distance-transform family of Bormann et al. (ICRA 2016) with the per-map single threshold
-replaced by a per-junction decision (a persistence test on the merge tree of ``D``).
+Method (docs/rooms.md, "Segmentation", explains each step and why):
+
+1. gaps of one or two cells in dotted (laser) walls are sealed; 2. small free-standing
+obstacles (furniture, pillars, speckle) are seen through; 3. openings in straight thin walls
+(a wall's end in line with the opening on one side) are closed along the wall's line;
+4. the distance transform ``D`` of what is left is thresholded at ``t = T, T-1, ..., 0``
+cells (``T`` half of ``max_door_width``): where two parts of free space first join at level
+``t`` the passage between them is about ``2 t`` wide, and each part is kept as a room of its
+own when it is clearly wider than the passage and still large at that erosion (a persistence
+test on the merge tree of ``D``); parts joined by passages wider than ``max_door_width`` are
+never separated, so a corridor stays one room unless a door-like narrowing crosses it;
+5. the kept parts seed a watershed on ``-D``, so borders fall on the narrowest cells, the door
+lines; 6. a corridor that opens onto a hall without a door is split off it; 7. small
+segments merge into a neighbour. This is the distance-transform family of Bormann et al.
+(ICRA 2016) with the per-map single threshold replaced by a per-junction decision, plus the
+wall-line rule a person drawing borders follows.
 
 Everything is local: a change in one part of the map changes the seeds and borders there only,
 and :func:`segment_rooms` keeps the ids of rooms that persist (``previous``).
@@ -157,12 +159,12 @@ def segment_rooms(free: np.ndarray, resolution: float, config: RoomConfig = DEFA
 def _segment(free: np.ndarray, resolution: float,
              config: RoomConfig) -> tuple[np.ndarray, np.ndarray]:
     """(labels, D): (H, W) int32 segment labels (arbitrary ids) and float32 distance [cells]."""
-    # small free-standing obstacles (furniture, chair legs, pillars, laser speckle) neither
-    # separate rooms nor narrow them: the seeds and the flood see through them
     # free cells no 3x3 block of free cells covers (gaps in a laser map's dotted walls, one or
     # two cells wide) take no part in the segmentation: they are flooded at the end
     sealed = cv2.morphologyEx(free.view(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8),
                               borderType=cv2.BORDER_CONSTANT, borderValue=0).view(bool)
+    # small free-standing obstacles (furniture, chair legs, pillars, laser speckle) neither
+    # separate rooms nor narrow them: the seeds and the flood see through them
     passable = sealed | clutter(sealed, resolution, config)
     if config.max_opening_width > 0:
         # doorways in straight thin walls are closed along the wall's line, where a person
