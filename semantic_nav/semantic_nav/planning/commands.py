@@ -112,7 +112,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.png:
         from semantic_nav.planning.render import render_plans_png
 
-        render_plans_png(smap, plans, args.png)
+        render_plans_png(smap, plans, args.png, rooms=rooms)
         print(f'wrote {args.png}')
     return 0
 

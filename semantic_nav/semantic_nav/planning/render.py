@@ -2,7 +2,9 @@
 
 One panel per plan, stacked top to bottom (the paper shows working hours above night), each
 titled with its time, profile, cost and length; the label map underneath uses the classes'
-colours (black = occupied, white = never observed, grey = free without a label). Written
+colours (black = occupied, white = never observed, grey = free without a label). With a room
+layer (``rooms=``) the map underneath is the room layer's instead (every room in its label's
+colour, doors as red lines), the layer the plans were costed on. Written
 atomically with matplotlib's Agg backend (no display needed).
 """
 
@@ -28,15 +30,22 @@ def plan_title(plan: Plan) -> str:
 
 
 def render_plans_png(smap: SemanticMap, plans: Sequence[Plan], path: str | os.PathLike,
-                     *, titles: Sequence[str] | None = None, dpi: int = 120) -> None:
-    """Write a PNG of ``smap`` with one panel per plan (see module doc)."""
+                     *, titles: Sequence[str] | None = None, dpi: int = 120,
+                     rooms=None) -> None:
+    """Write a PNG of ``smap`` with one panel per plan (see module doc); ``rooms``: its
+    :class:`~semantic_nav.rooms.layer.RoomLayer` to draw instead of the cell labels."""
     from matplotlib.figure import Figure  # Agg canvas; pyplot's global state is not used
     from matplotlib.patches import Patch
 
     g = smap.geometry
     extent = (g.origin_x, g.origin_x + g.width * g.resolution,
               g.origin_y, g.origin_y + g.height * g.resolution)
-    image = np.flipud(smap.label_image())  # row 0 is the origin (bottom)
+    if rooms is not None:
+        from semantic_nav.rooms.render import room_image
+
+        image = np.flipud(room_image(smap, rooms))
+    else:
+        image = np.flipud(smap.label_image())  # row 0 is the origin (bottom)
     panels = max(1, len(plans))
     aspect = g.height / max(g.width, 1)
     width_in = 8.0
@@ -46,6 +55,9 @@ def render_plans_png(smap: SemanticMap, plans: Sequence[Plan], path: str | os.Pa
     axes = fig.subplots(panels, 1, squeeze=False)[:, 0]
     for i, ax in enumerate(axes):
         ax.imshow(image, extent=extent, interpolation='nearest')
+        for door in rooms.doors if rooms is not None else ():
+            (x0, y0), (x1, y1) = door.endpoints
+            ax.plot([x0, x1], [y0, y1], '-', color='#d62728', lw=1.0)
         ax.set_xlabel(f'x [m] ({g.frame_id})')
         ax.set_ylabel('y [m]')
         if i >= len(plans):
@@ -59,7 +71,8 @@ def render_plans_png(smap: SemanticMap, plans: Sequence[Plan], path: str | os.Pa
     handles = [Patch(facecolor=np.asarray(c) / 255.0, edgecolor='black', label=name)
                for name, c in zip(smap.labels.display_names, smap.labels.colours)]
     handles += [Patch(facecolor=np.asarray(smap.labels.unknown_colour) / 255.0,
-                      edgecolor='black', label='no label'),
+                      edgecolor='black', label='no label' if rooms is None else
+                      'free, in no room'),
                 Patch(facecolor='black', label='occupied')]
     fig.legend(handles=handles, loc='lower center', ncol=min(len(handles), 4), fontsize=8,
                frameon=False)

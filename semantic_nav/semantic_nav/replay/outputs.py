@@ -84,7 +84,7 @@ def _plans(result: ReplayResult, config: ReplayConfig, smap, directory: Path) ->
     good = [o.plan for o in result.plans if o.plan is not None]
     if good:
         render_plans_png(smap, good, directory / 'plans.png',
-                         titles=[plan_title(p) for p in good])
+                         titles=[plan_title(p) for p in good], rooms=result.rooms)
         result.files['plans'] = 'plans.png'
 
 
