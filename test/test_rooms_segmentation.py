@@ -72,6 +72,35 @@ def test_dotted_walls_of_a_laser_map(seed):
     assert len(seg.rooms) == len(floor.kinds)
 
 
+@pytest.mark.parametrize('seed', [7, 11])
+def test_demo_floor_rooms(seed):
+    """The demo world's floor plan (semantic_nav.demo_world): every office, the kitchenette
+    and the conference room is one room of its own; the corridor ring is one corridor."""
+    from semantic_nav.demo_world.floor_plan import office_floor
+
+    plan = office_floor(seed)
+    free = ~plan.occupied
+    g = plan.geometry
+    ys = (np.arange(free.shape[0]) + 0.5) * g.resolution + g.origin_y
+    xs = (np.arange(free.shape[1]) + 0.5) * g.resolution + g.origin_x
+    y, x = np.meshgrid(ys, xs, indexing='ij')
+    seg = segment_rooms(free, g.resolution)
+    for room in plan.rooms:
+        if room.label == 'lobby':
+            continue
+        cells = free & (x > room.x0) & (x < room.x1) & (y > room.y0) & (y < room.y1)
+        if room.label == 'corridor':       # the ring: its rectangle minus the inner block
+            cells &= ~((x > room.x0 + 2) & (x < room.x1 - 2) & (y > room.y0 + 2)
+                       & (y < room.y1 - 2))
+        ids, counts = np.unique(seg.labels[cells], return_counts=True)
+        main = int(ids[np.argmax(counts)])
+        assert counts.max() >= 0.9 * cells.sum(), room.name
+        inside = (seg.labels == main) & cells
+        assert inside.sum() >= 0.9 * (seg.labels == main).sum(), room.name
+        if room.label == 'corridor':
+            assert seg.room(main).kind == 'corridor'
+
+
 def test_two_rooms_are_split_at_the_door():
     seg = segment_rooms(two_rooms(), RES)
     assert [r.id for r in seg.rooms] == [1, 2]
