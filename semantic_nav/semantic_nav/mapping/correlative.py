@@ -219,9 +219,10 @@ def _branch_and_bound(stack, levels, rows, cols, half_x, half_y, floor_total, ex
 class LikelihoodGrid:
     """The likelihood field of reference points (N, 2) [m] (in their own frame) at
     ``resolution`` [m/cell], covering their bounding box plus the kernel radius, with
-    max-pooled levels built on demand (see the module docstring)."""
+    ``levels`` max-pooled levels (more are added on demand; see the module docstring). All
+    levels live in one (L+1, H, W) float32 array, allocated once for the levels asked for."""
 
-    def __init__(self, points: np.ndarray, resolution: float):
+    def __init__(self, points: np.ndarray, resolution: float, levels: int = 0):
         points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         self.resolution = float(resolution)
         pad = (KERNEL_RADIUS + 1) * self.resolution
@@ -231,34 +232,34 @@ class LikelihoodGrid:
         w = int(math.ceil((hi[0] + pad - self.x0) / self.resolution)) + 1
         h = int(math.ceil((hi[1] + pad - self.y0) / self.resolution)) + 1
         self.shape = (h, w)
-        field = np.zeros((h, w), np.float32)
+        self._stack = np.zeros((int(levels) + 1, h, w), np.float32)
         if len(points):
             cols = np.floor((points[:, 0] - self.x0) / self.resolution).astype(np.int64)
             rows = np.floor((points[:, 1] - self.y0) / self.resolution).astype(np.int64)
-            _splat(field, rows, cols, _stencil(KERNEL_RADIUS))
-        self._levels = [field]
-        self._stack: np.ndarray | None = None
+            _splat(self._stack[0], rows, cols, _stencil(KERNEL_RADIUS))
+        self._pool_from(1)
+
+    def _pool_from(self, first: int) -> None:
+        for level in range(first, len(self._stack)):
+            _pool(self._stack[level - 1], self._stack[level], 1 << (level - 1))
 
     @property
     def field(self) -> np.ndarray:
         """(H, W) float32 likelihoods; row = y, column = x from (x0, y0)."""
-        return self._levels[0]
+        return self._stack[0]
 
     @property
     def nbytes(self) -> int:
-        return sum(level.nbytes for level in self._levels) if self._stack is None \
-            else self._stack.nbytes
+        return self._stack.nbytes
 
     def stack(self, levels: int) -> np.ndarray:
-        """(levels+1, H, W) float32: level 0 and ``levels`` pooled levels."""
-        if self._stack is None or len(self._stack) <= levels:
-            while len(self._levels) <= levels:
-                finer = self._levels[-1]
-                coarser = np.empty_like(finer)
-                _pool(finer, coarser, 1 << (len(self._levels) - 1))
-                self._levels.append(coarser)
-            self._stack = np.stack(self._levels)
-            self._levels = list(self._stack)        # views: one copy of each level
+        """(≥ levels+1, H, W) float32: level 0 and at least ``levels`` pooled levels."""
+        if len(self._stack) <= levels:
+            have = len(self._stack)
+            grown = np.empty((levels + 1,) + self.shape, np.float32)
+            grown[:have] = self._stack
+            self._stack = grown
+            self._pool_from(have)
         return self._stack
 
     def query_cells(self, query: np.ndarray, cx: float, cy: float, thetas: np.ndarray

@@ -31,7 +31,12 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
-from semantic_nav.mapping.correlative import KERNEL_RADIUS, LikelihoodGrid, search
+from semantic_nav.mapping.correlative import (
+    KERNEL_RADIUS,
+    LikelihoodGrid,
+    levels_for,
+    search,
+)
 from semantic_nav.mapping.graph_files import compose
 
 
@@ -87,11 +92,12 @@ class ReferenceCloud:
         planarity = 1.0 - np.maximum(small, 0.0) / np.maximum(large, 1e-12)
         return normals, planarity
 
-    def likelihood_grid(self, resolution: float) -> LikelihoodGrid:
-        """The reference's likelihood grid at ``resolution`` [m/cell], built once and kept
-        (every search against this cloud at that resolution reuses it)."""
+    def likelihood_grid(self, resolution: float, levels: int = 0) -> LikelihoodGrid:
+        """The reference's likelihood grid at ``resolution`` [m/cell] with at least
+        ``levels`` pooled levels, built once and kept (every search against this cloud at
+        that resolution reuses it)."""
         if resolution not in self._grids:
-            self._grids = {resolution: LikelihoodGrid(self.points, resolution)}
+            self._grids = {resolution: LikelihoodGrid(self.points, resolution, levels)}
         return self._grids[resolution]
 
 
@@ -230,7 +236,10 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
     if cells > MAX_FIELD_CELLS:
         return _refused('search_area', guess, f'search area {cells:.3g} cells exceeds '
                         f'{MAX_FIELD_CELLS}')
-    found = search(reference.likelihood_grid(resolution), query, guess, window, angle_step,
+    # the grid is allocated once with the pooled levels this window needs
+    grid = reference.likelihood_grid(resolution, levels_for(
+        int(round(window[0] / resolution)), int(round(window[1] / resolution))))
+    found = search(grid, query, guess, window, angle_step,
                    distinct=(DISTINCT_CELLS, DISTINCT_STEPS) if gates.min_score_margin > 0
                    else None, margin=gates.min_score_margin)
     seed, score = found.pose, found.score
