@@ -275,6 +275,41 @@ def test_a_huge_mostly_unknown_grid_costs_only_its_free_part():
         [(d.cells + [3000, 100]).tolist() for d in alone.doors]
 
 
+def test_random_maps_keep_the_invariants():
+    """Seeded random maps of every shape (noise, rectangles, grids of walls, single rows and
+    columns) at several resolutions: no error, labels only on free cells, ids unique and
+    matching the rooms, doors between existing rooms, and the same map again with itself as
+    ``previous`` gives the same labels."""
+    rng = np.random.default_rng(1)
+    for i in range(40):
+        h, w = (int(v) for v in rng.integers(1, 200, 2))
+        kind = i % 5
+        if kind == 0:
+            free = rng.random((h, w)) < rng.random()
+        elif kind == 1:
+            free = np.zeros((h, w), bool)
+            for _ in range(int(rng.integers(1, 20))):
+                r, c = int(rng.integers(0, h)), int(rng.integers(0, w))
+                free[r:r + int(rng.integers(1, 100)), c:c + int(rng.integers(1, 100))] = True
+        elif kind == 2:
+            free = rng.random((h, w)) > 0.05
+        elif kind == 3:
+            free = np.ones((1, w), bool) if i % 2 else np.ones((h, 1), bool)
+        else:
+            free = np.ones((h, w), bool)
+            free[::7, :] = False
+            free[:, ::9] = False
+        resolution = float(rng.choice([0.01, 0.05, 0.1, 0.5]))
+        seg = segment_rooms(free, resolution)
+        assert seg.labels.shape == free.shape and not (seg.labels[~free] > 0).any()
+        ids = [r.id for r in seg.rooms]
+        assert len(set(ids)) == len(ids)
+        assert set(np.unique(seg.labels[seg.labels > 0]).tolist()) == set(ids)
+        assert all(a < b and a in ids and b in ids for a, b in (d.rooms for d in seg.doors))
+        again = segment_rooms(free, resolution, previous=seg)
+        assert np.array_equal(again.labels, seg.labels)
+
+
 def test_refuses_bad_input():
     with pytest.raises(ValueError, match='max_cells'):
         segment_rooms(np.zeros((100, 101), bool), RES, RoomConfig(max_cells=10_000))
