@@ -4,7 +4,7 @@ from setuptools import find_packages, setup
 
 PACKAGE = 'semantic_nav'
 CONFIG_FILES = ['../config/costs.yaml', '../config/demo_world.yaml',
-                '../config/mapping.yaml', '../config/replay.yaml']
+                '../config/mapping.yaml', '../config/replay.yaml', '../config/rooms.yaml']
 
 setup(
     name=PACKAGE,
