@@ -66,7 +66,7 @@ classifier:
   categories: ''          # '' = the shipped synset_words.txt (1000 ImageNet synsets)
   mean: ''                # '' = the weights' convention; "B,G,R" (0-255) or a .binaryproto
   device: cpu             # cpu | cuda
-  batch_size: 50          # crops per forward pass (bench/object_boost.py measures the choice)
+  batch_size: 100         # crops per forward pass (best of 10-100 in bench/object_boost.py)
   precision: float32      # float32 (exact) | bfloat16 | auto (bfloat16 where the CPU
                           # computes it natively: AMX / AVX512-BF16)
   inference: exact        # exact: every box crop through the whole network | shared_trunk:

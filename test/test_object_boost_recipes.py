@@ -21,7 +21,7 @@ from perception_fixtures import small_alexnet_state, small_caffenet
 from PIL import Image
 
 from object_boost.classifier import IMAGENET_BGR_MEAN, ClassifierSpec, load_classifier
-from object_boost.crop_recipes import caffe_crop, recipe_batch, torchvision_crop
+from object_boost.crop_recipes import caffe_crop, recipe_batch
 from semantic_perception.network.caffe_io import write_caffemodel
 
 skimage_transform = pytest.importorskip('skimage.transform')
@@ -122,8 +122,6 @@ def test_probabilities_match_the_literal_recipe(classifiers, family, reference):
 
 def test_single_crop_shapes_and_types():
     crop = np.zeros((30, 50, 3), np.uint8)
-    assert torchvision_crop(crop).shape == (224, 224, 3)
-    assert torchvision_crop(crop).dtype == np.uint8
     assert caffe_crop(crop).shape == (227, 227, 3)
     assert caffe_crop(crop).dtype == np.float32
     flat = np.full((4, 4, 3), 77, np.uint8)                  # constant: Caffe fills the value

@@ -174,7 +174,7 @@ class ClassifierSpec:
     categories: Path | None = None
     mean: str = ''
     device: str = 'cpu'
-    batch_size: int = 50
+    batch_size: int = 100
     precision: str = 'float32'
     inference: str = 'exact'
     preprocessing: str = 'auto'

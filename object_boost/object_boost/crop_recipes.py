@@ -1,26 +1,21 @@
-"""The weights' reference recipes applied to many box crops, fast, with the perception
-package's recipe definitions (``semantic_perception.network.preprocessing.RECIPES``).
+"""The weights' reference recipes applied to many box crops, with the perception package's
+recipe definitions (``semantic_perception.network.preprocessing.RECIPES``).
 
 Each crop (the box widened by the detector's context) is treated as the whole image of the
 recipe:
 
 * ``torchvision`` (``alexnet-owt``): the crop's shorter side resized to 256 with PIL's
   bilinear filter (antialiased when shrinking), the longer side ``int(256 * long / short)``,
-  then the central 224 x 224 (offsets rounded), with Pillow itself: it is the recipe's own
-  library (torchvision resizes PIL images with it) and its C resize is several times faster
-  than the perception package's pixel-exact numpy copy of the kernel, used without Pillow.
-  (Resizing only the window, ``Image.resize(box=...)``, is faster still but not exact: the
-  rounded box moves the filter taps, 1-level differences in up to 9 % of the pixels and
-  probabilities off by 5e-4.)
+  then the central 224 x 224 (offsets rounded). This is the perception package's own
+  ``preprocess(..., 'torchvision')`` (Pillow itself), used as it is.
 * ``caffe`` (``bvlc_reference_caffenet``): the crop squashed to 256 x 256 bilinearly as
   ``caffe.io.resize_image`` does (float values kept, no antialiasing), then the central
   227 x 227 (offset 14). For crops of at least 9 px per side the central window never
-  reaches beyond the outermost pixel centres, where OpenCV's float bilinear resize and
-  scikit-image's agree; smaller crops go through the perception package's
-  ``resize_caffe_bilinear`` (Caffe's border blend with the image minimum).
+  reaches beyond the outermost pixel centres, where OpenCV's float bilinear resize equals
+  scikit-image's: about twice as fast as the perception package's numpy kernel
+  (``resize_caffe_bilinear``), which smaller crops still go through (Caffe's border blend
+  with the image minimum). Then channel order and ``pixel - mean`` for the whole batch.
 
-Then one vectorised step for the whole batch: channel order, ``(pixel * scale - mean) / std``
-(mean per channel or the mean image), channels-last (N, 3, H, W) float32.
 ``test/test_object_boost_recipes.py`` checks both against the recipes written literally with
 PIL and scikit-image (probabilities within 1e-4).
 """
@@ -37,35 +32,15 @@ from semantic_perception.network.preprocessing import (
     RECIPES,
     InputSpec,
     center_crop_offset,
+    preprocess,
     resize_caffe_bilinear,
-    resize_pil_bilinear,
 )
 
-#: Recipes this module prepares for crops; any other mode goes through ``preprocess``.
+#: Recipes :func:`recipe_batch` prepares; the classifier sends any other mode to the
+#: perception package's ``preprocess``.
 FAST_RECIPES = ('torchvision', 'caffe')
 #: Smallest crop side [px] whose central 227 of 256 samples stay between pixel centres.
 _CAFFE_INTERIOR = 9
-
-try:
-    from PIL import Image as _PILImage
-except ImportError:  # pragma: no cover - Pillow comes with matplotlib
-    _PILImage = None
-
-
-def torchvision_crop(crop: np.ndarray, size: tuple[int, int] = (224, 224)) -> np.ndarray:
-    """(h, w, 3) uint8 -> the (224, 224, 3) uint8 input torchvision's recipe makes of it."""
-    recipe = RECIPES['torchvision']
-    h, w = crop.shape[:2]
-    new_h, new_w = recipe.resized_size(h, w, size)
-    top = center_crop_offset(new_h, size[0], recipe.crop_rounding)
-    left = center_crop_offset(new_w, size[1], recipe.crop_rounding)
-    if _PILImage is None:
-        resized = resize_pil_bilinear(crop, (new_h, new_w))
-    else:
-        image = _PILImage.fromarray(np.ascontiguousarray(crop))
-        resized = np.asarray(image.resize((new_w, new_h), _PILImage.BILINEAR))
-    return resized[top:top + size[0], left:left + size[1]]
-
 
 def caffe_crop(crop: np.ndarray, size: tuple[int, int] = (227, 227)) -> np.ndarray:
     """(h, w, 3) uint8 -> the (227, 227, 3) float32 (0-255) input of Caffe's recipe."""
@@ -86,16 +61,14 @@ def recipe_batch(crops: Sequence[np.ndarray], spec: InputSpec, recipe: str) -> t
     """RGB uint8 crops (h, w, 3), any sizes -> (N, 3, H, W) float32 channels-last network
     input prepared by ``recipe`` (one of :data:`FAST_RECIPES`) and ``spec``'s values."""
     if recipe == 'torchvision':
-        inputs = [torchvision_crop(c, spec.size) for c in crops]
-    elif recipe == 'caffe':
-        inputs = [caffe_crop(c, spec.size) for c in crops]
-    else:
-        raise ValueError(f'no fast crop path for recipe {recipe!r} (have '
+        return preprocess(list(crops), spec, 'torchvision')[0]
+    if recipe != 'caffe':
+        raise ValueError(f'no crop path for recipe {recipe!r} (have '
                          f'{", ".join(FAST_RECIPES)})')
-    batch = np.stack(inputs)                              # (N, H, W, 3)
+    batch = np.stack([caffe_crop(c, spec.size) for c in crops])      # (N, H, W, 3) float32
     if spec.channel_order == 'BGR':
         batch = batch[..., ::-1]
-    x = torch.from_numpy(np.ascontiguousarray(batch, dtype=np.float32))
+    x = torch.from_numpy(np.ascontiguousarray(batch))
     gain = torch.from_numpy(spec.scale / spec.std)
     if spec.mean.ndim == 1:
         offset = torch.from_numpy(spec.mean / spec.std)

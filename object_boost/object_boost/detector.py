@@ -154,7 +154,7 @@ class ObjectBooster:
 
     def __init__(self, classifier: ObjectClassifier, priors: PlacePriors,
                  proposals: ProposalSettings | None = None,
-                 detections: DetectionSettings | None = None, batch_size: int = 50,
+                 detections: DetectionSettings | None = None, batch_size: int = 100,
                  mode: str = 'map'):
         check_categories(classifier.categories)
         if tuple(classifier.categories.names) != tuple(priors.categories):
