@@ -481,21 +481,20 @@ def preprocess(images: Sequence[np.ndarray], spec: InputSpec, mode: str = 'auto'
         for crop in crops_for(_check_rgb(image, i), spec.size, mode):
             crops.append(crop)
             owner.append(i)
-    as_float = any(c.dtype != np.uint8 for c in crops)
-    batch = np.stack(crops).astype(np.float32) if as_float else np.stack(crops)  # (M, H, W, 3)
+    batch = np.stack(crops)  # (M, H, W, 3) uint8, or float32 for the Caffe recipes
     if spec.channel_order == 'BGR':
         batch = batch[..., ::-1]
-    x = torch.from_numpy(np.ascontiguousarray(batch)).to(torch.float32)
-    # (pixel * scale - mean) / std as one multiply-add per value
-    gain = torch.from_numpy(spec.scale / spec.std)
+    # (pixel * scale - mean) / std as one multiply and one subtraction per value, in numpy:
+    # the same float32 arithmetic as torch, without waking torch's threads three times per
+    # frame (docs/perception.md, Performance)
+    x = batch.astype(np.float32)  # a C-contiguous copy
+    x *= (spec.scale / spec.std).astype(np.float32)
     if spec.mean.ndim == 1:
-        offset = torch.from_numpy(spec.mean / spec.std)
+        x -= (spec.mean / spec.std).astype(np.float32)
     else:
-        offset = torch.from_numpy(np.ascontiguousarray(
-            (spec.mean / spec.std[:, None, None]).transpose(1, 2, 0)))
-    x.mul_(gain).sub_(offset)
+        x -= (spec.mean / spec.std[:, None, None]).transpose(1, 2, 0).astype(np.float32)
     # NHWC memory viewed as NCHW is exactly torch's channels-last layout
-    x = x.permute(0, 3, 1, 2)
+    x = torch.from_numpy(x).permute(0, 3, 1, 2)
     if dtype != torch.float32:
         x = x.to(dtype)
     return x, np.asarray(owner, dtype=np.int64)
