@@ -13,6 +13,8 @@ segmentation:
                                # passage's half-width (alcoves, furniture gaps are not rooms)
   large_core_area: 4.0         # [m2] a part that keeps this much area at that erosion (a long
   large_width_ratio: 1.2       # corridor behind a door, a hall) needs only this ratio
+  min_door_width: 0.4          # [m] a shorter border between two rooms (a corner, a gap in a
+                               # wall) is not a door
   max_opening_width: 2.2       # [m] openings in straight thin walls up to this wide are closed
                                # along the wall's line before segmenting (0: off) ...
   opening_jamb: 0.25           # [m] ... where a wall ends in line with the opening for this long

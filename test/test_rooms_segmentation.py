@@ -117,6 +117,16 @@ def test_two_rooms_are_split_at_the_door():
     assert door.endpoints.shape == (2, 2) and door.cells.dtype == np.int32
 
 
+def test_a_gap_in_a_wall_is_not_a_door():
+    free = two_rooms()
+    free[15, 85:88] = True                      # a one-cell hole through the wall
+    seg = segment_rooms(free, RES)
+    assert len(seg.rooms) == 2
+    assert len(seg.doors) == 1 and seg.doors[0].width_m == pytest.approx(0.9, abs=0.15)
+    everything = segment_rooms(free, RES, RoomConfig(min_door_width=0.0))
+    assert len(everything.doors) == 2           # the contact through the hole, unfiltered
+
+
 def labels_touching(labels, door):
     return set(np.unique(labels[door.cells[:, 0], door.cells[:, 1]]).tolist())
 

@@ -40,6 +40,8 @@ class RoomConfig:
     behind a door, a hall) needs only ``large_width_ratio`` ..."""
     large_width_ratio: float = 1.2
     """... times the passage's width to be a room of its own."""
+    min_door_width: float = 0.4
+    """[m] a shorter border between two rooms (a corner, a gap in a wall) is not a door."""
     max_opening_width: float = 2.2
     """[m] openings in straight thin walls up to this wide are closed along the wall's line
     before segmenting (0: off)."""
@@ -110,6 +112,7 @@ class RoomConfig:
             min_core_area=num('min_core_area', 0.0, 1e4),
             large_core_area=num('large_core_area', 0.0, 1e6),
             large_width_ratio=num('large_width_ratio', 1.0, 100.0),
+            min_door_width=num('min_door_width', 0.0, 100.0),
             max_opening_width=num('max_opening_width', 0.0, 100.0),
             opening_jamb=num('opening_jamb', 0.0, 10.0),
             opening_max_wall=num('opening_max_wall', 0.0, 10.0),

@@ -152,7 +152,7 @@ def segment_rooms(free: np.ndarray, resolution: float, config: RoomConfig = DEFA
     full = np.zeros(free.shape, np.int32)
     full[r0:r1, c0:c1] = labels
     rooms = _describe_rooms(labels, dist, resolution, config, (r0, c0))
-    doors = find_doors(labels, resolution, (r0, c0))
+    doors = find_doors(labels, resolution, (r0, c0), config.min_door_width)
     return RoomSegmentation(full, rooms, doors, resolution, next_id)
 
 
@@ -500,12 +500,14 @@ def _describe_rooms(labels: np.ndarray, dist: np.ndarray, resolution: float,
     return tuple(rooms)
 
 
-def find_doors(labels: np.ndarray, resolution: float,
-               origin: tuple[int, int] = (0, 0)) -> tuple[Door, ...]:
-    """The cut lines between 4-adjacent rooms of ``labels``: one door per connected stretch
-    of shared border (two rooms joined by two doorways have two doors), ids 1, 2, ... in
-    (rooms, first cell) order. ``origin``: (row, col) added to the cells (``labels`` is a
-    window of a larger grid)."""
+def find_doors(labels: np.ndarray, resolution: float, origin: tuple[int, int] = (0, 0),
+               min_width: float = 0.0) -> tuple[Door, ...]:
+    """The cut lines between 4-adjacent rooms of ``labels``: one door per stretch of shared
+    border (pieces less than ``DOOR_JOIN`` cells apart are one stretch: a jagged laser-map
+    border), ids 1, 2, ... in (rooms, first cell) order; two doorways between the same rooms
+    are two doors. Stretches shorter than ``min_width`` [m] are not doors (two rooms touching
+    at a corner or through a gap in a wall). ``origin``: (row, col) added to the cells
+    (``labels`` is a window of a larger grid)."""
     cells: dict[tuple[int, int], list[np.ndarray]] = {}
     for axis in (0, 1):
         a = labels[:, :-1] if axis == 1 else labels[:-1, :]
@@ -516,27 +518,38 @@ def find_doors(labels: np.ndarray, resolution: float,
         la, lb = a[r, c], b[r, c]
         r2, c2 = (r, c + 1) if axis == 1 else (r + 1, c)
         lo, hi = np.minimum(la, lb), np.maximum(la, lb)
-        for key in set(zip(lo.tolist(), hi.tolist())):
-            m = (lo == key[0]) & (hi == key[1])
+        order = np.lexsort((hi, lo))
+        keys = np.stack([lo[order], hi[order]], 1)
+        starts = np.flatnonzero(np.r_[True, np.any(keys[1:] != keys[:-1], axis=1)])
+        for k0, k1 in zip(starts, np.r_[starts[1:], len(order)]):
+            m = order[k0:k1]
+            key = (int(keys[k0, 0]), int(keys[k0, 1]))
             cells.setdefault(key, []).append(
                 np.concatenate([np.stack([r[m], c[m]], 1), np.stack([r2[m], c2[m]], 1)]))
     doors = []
     for key in sorted(cells):
         pts = np.unique(np.concatenate(cells[key]), axis=0).astype(np.int32)
         for part in _stretches(pts):
-            part = part + np.array(origin, np.int32)
-            doors.append(_door(len(doors) + 1, key, part, resolution))
+            door = _door(len(doors) + 1, key, part + np.array(origin, np.int32), resolution)
+            if door.width_m >= min_width:
+                doors.append(door)
     return tuple(doors)
 
 
+#: Border pieces of two rooms closer than this many cells are one door.
+DOOR_JOIN = 3
+
+
 def _stretches(pts: np.ndarray) -> list[np.ndarray]:
-    """Split (K, 2) cells into 8-connected groups (sorted by first cell)."""
-    lo = pts.min(axis=0)
-    img = np.zeros(tuple(pts.max(axis=0) - lo + 1), np.uint8)
+    """Split (K, 2) cells into groups less than ``DOOR_JOIN`` cells apart (sorted by first
+    cell)."""
+    lo = pts.min(axis=0) - DOOR_JOIN
+    img = np.zeros(tuple(pts.max(axis=0) - lo + 1 + DOOR_JOIN), np.uint8)
     img[pts[:, 0] - lo[0], pts[:, 1] - lo[1]] = 1
+    img = cv2.dilate(img, np.ones((DOOR_JOIN, DOOR_JOIN), np.uint8))
     n, lab = cv2.connectedComponents(img, connectivity=8)
     which = lab[pts[:, 0] - lo[0], pts[:, 1] - lo[1]]
-    return [pts[which == k] for k in range(1, n)]
+    return [part for part in (pts[which == k] for k in range(1, n)) if len(part)]
 
 
 def _door(door_id: int, rooms: tuple[int, int], pts: np.ndarray, resolution: float) -> Door:
