@@ -237,3 +237,17 @@ def test_scan_skips_a_bad_file_and_loads_the_rest(tmp_path, forest):
     assert any('broken.forest.npz' in e and 'not in .npy format' in e for e in scan.errors)
     assert any('cut.forest.npz' in e for e in scan.errors)
     assert directory.scan().errors == ()  # not reported again until the file changes
+
+
+def test_scan_of_an_unlistable_directory_reports_and_keeps_the_forests(tmp_path, forest,
+                                                                       monkeypatch):
+    save_forest(forest, tmp_path)
+    directory = ForestDirectory(tmp_path, expected_dim=DIM)
+    directory.scan()
+
+    def refuse(self, pattern):
+        raise PermissionError(13, 'Permission denied')
+    monkeypatch.setattr(Path, 'glob', refuse)
+    scan = directory.scan()
+    assert scan.errors and 'cannot list the classifier directory' in scan.errors[0]
+    assert set(directory.forests) == {'elevator'} and not scan.changed

@@ -468,7 +468,12 @@ class ForestDirectory:
                 f'{self.directory}: classifier directory does not exist',))
         added, updated, errors = [], [], []
         present = {}
-        for path in sorted(self.directory.glob(f'*{FOREST_SUFFIX}')):
+        try:
+            paths = sorted(self.directory.glob(f'*{FOREST_SUFFIX}'))
+        except OSError as exc:  # unreadable directory: keep what is loaded, say why
+            return DirectoryScan(errors=(f'{self.directory}: cannot list the classifier '
+                                         f'directory: {exc.strerror or exc}',))
+        for path in paths:
             name = path.name[:-len(FOREST_SUFFIX)]
             try:
                 st = path.stat()
