@@ -76,8 +76,9 @@ KERNELS = ('pil_bilinear', 'caffe_bilinear')
 class InputSpec:
     """What a network expects: ``size`` (H, W) [px], ``channel_order`` 'RGB' or 'BGR', and
     ``x = (pixel * scale - mean) / std`` with ``mean`` (3,) or a (3, H, W) mean image and
-    ``std`` (3,), both in the network's channel order. ``reference`` names the recipe of
-    :data:`RECIPES` the weights were evaluated with (what ``mode='auto'`` uses)."""
+    ``std`` (3,), both in the network's channel order. ``reference`` names the mode the
+    weights were evaluated with, what ``mode='auto'`` uses: :func:`load_network` sets the
+    family's recipe of :data:`RECIPES`; a spec built by hand defaults to ``squeeze``."""
 
     size: tuple[int, int]
     channel_order: str
