@@ -11,10 +11,10 @@ Figures:
   in the real file formats and loaded with the real loaders -- the speed does not depend on
   the weight values), all float32:
   * the tuning steps, each against its alternative in the same run: CNN ms per crop at each
-    batch size, 2 vs 1 threads, channels-last vs contiguous memory, Caffe's LRN as a banded
-    matrix product vs shifted adds, per-crop recipe vs the former squeeze warp;
+    batch size, 2 vs 1 threads, channels-last vs contiguous memory, per-crop recipe vs the
+    perception package's preprocess vs the former squeeze warp;
   * whole frames (proposals + crops + CNN + boost) in the three modes: exact per-crop as it
-    was (squeeze, batch 50, stock layers), exact batched (the reference recipe, the best
+    was (squeeze, batch 50), exact batched (the reference recipe, the best
     batch size: the default), shared trunk; targets (issue 17) <= 800 ms exact and
     <= 150 ms shared trunk, with the speed-ups between them;
   * agreement of the shared trunk with exact per-crop classification on the proposals of
@@ -91,8 +91,8 @@ def _agreement(exact: np.ndarray, other: np.ndarray) -> tuple[float, float, floa
 
 
 def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> None:
-    """Exact per-crop (today's way) vs exact batched vs shared trunk for one weight family,
-    with the measured tuning steps (batch size, threads, memory format, LRN, recipe)."""
+    """Exact per-crop (as before) vs exact batched vs shared trunk for one weight family,
+    with the measured tuning steps (batch size, threads, memory format, recipe)."""
     import copy
 
     import torch
@@ -154,14 +154,6 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
     t = _interleaved({'nhwc': lambda: model.forward(chunk), 'nchw': contiguous}, rounds)
     bench.add(f'{name}: channels-last vs contiguous memory, speed-up',
               t['nchw'][0] / t['nhwc'][0], 'x')
-    if family == 'caffe':
-        from semantic_perception.network.architectures import CaffeLRN
-        stock = load_network(weights, architecture='caffe', vocabulary=None)
-        assert any(isinstance(m, CaffeLRN) for m in stock.network.modules())
-        t = _interleaved({'band': lambda: model.forward(chunk),
-                          'stock': lambda: stock.forward(chunk)}, rounds)
-        bench.add(f'{name}: banded-matrix LRN vs shifted adds, whole net speed-up',
-                  t['stock'][0] / t['band'][0], 'x', note='same values')
     t = _interleaved({'fast': lambda: recipe_batch(crops, model.spec, recipe),
                       'perception': lambda: preprocess(crops, model.spec, recipe),
                       'squeeze': lambda: preprocess(crops, model.spec, 'squeeze')}, rounds)
@@ -179,7 +171,7 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
                                             inference='shared_trunk', batch_size=best,
                                             trunk_sides=config.classifier.trunk_sides))
     exact.batch_size = best
-    modes = {'exact per-crop, today (squeeze, batch 50, stock layers)':
+    modes = {'exact per-crop, as before (squeeze, batch 50)':
              ObjectBooster(today, priors, settings, det, batch_size=50),
              f'exact batched (recipe {recipe}, batch {best})':
              ObjectBooster(exact, priors, settings, det, batch_size=best),
@@ -194,7 +186,7 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
         bench.add(f'{name} frame: {label}', wall * 1e3, 'ms', target,
                   note=f'{n} boxes: proposals + crops + CNN + boost, float32; CPU '
                        f'{cpu * 1e3:.0f} ms')
-    bench.add(f'{name}: speed-up exact batched / today',
+    bench.add(f'{name}: speed-up exact batched / as before',
               timed[labels[0]][0] / timed[labels[1]][0], 'x', note='interleaved runs')
     bench.add(f'{name}: speed-up shared trunk / exact batched',
               timed[labels[1]][0] / timed[labels[2]][0], 'x', note='interleaved runs')

@@ -111,24 +111,3 @@ def test_bad_settings_are_refused(weights):
         SharedTrunk(model, 'caffe', sides=())
     assert issubclass(TrunkError, ValueError) and ClassifierError
 
-
-def test_band_lrn_is_caffes_lrn():
-    from object_boost.fast_layers import BandLRN, accelerate
-    from semantic_perception.network.architectures import CaffeLRN, build_caffe_chain
-    x = torch.randn(3, 12, 5, 7) * 40
-    for size in (1, 3, 5):
-        ref = CaffeLRN(size, 1e-3, 0.75, 2.0)
-        for fmt in (torch.contiguous_format, torch.channels_last):
-            xi = x.contiguous(memory_format=fmt)
-            np.testing.assert_allclose(BandLRN.like(ref)(xi).numpy(), ref(xi).numpy(),
-                                       rtol=2e-6, atol=1e-6)
-    with pytest.raises(ValueError):
-        BandLRN(4, 1e-4, 0.75, 1.0)
-    net = build_caffe_chain(small_caffenet(1000, seed=5))
-    image = torch.randn(2, 3, 227, 227) * 50
-    with torch.inference_mode():
-        before = net(image)[0]
-        assert accelerate(net) == 2
-        assert not any(isinstance(m, CaffeLRN) for m in net.modules())
-        np.testing.assert_allclose(net(image)[0].numpy(), before.numpy(), rtol=1e-5,
-                                   atol=1e-7)

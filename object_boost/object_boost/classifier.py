@@ -335,8 +335,6 @@ def _build_alexnet(spec: ClassifierSpec, fmt: str, categories: CategoryList
             f'{spec.weights}: the network has {model.num_classes} outputs; the object priors '
             f'need the {len(categories)} ImageNet classes of {categories.source} (Places '
             'weights given instead of ImageNet ones?)')
-    from object_boost.fast_layers import accelerate
-    accelerate(model.network)       # Caffe's LRN as one banded matrix product (same values)
     recipe = REFERENCE_RECIPES[fmt] if spec.preprocessing == 'auto' else spec.preprocessing
     if spec.inference == 'shared_trunk':
         from object_boost.shared_trunk import TrunkError
