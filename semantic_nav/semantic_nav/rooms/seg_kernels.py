@@ -273,3 +273,18 @@ def wall_openings(obstacle: np.ndarray, min_gap: int, max_gap: int, jamb: int,
     _openings(obstacle, True, min_gap, max_gap, jamb, max_wall, out)
     _openings(obstacle, False, min_gap, max_gap, jamb, max_wall, out)
     return out
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _label_counts(labels: np.ndarray, n: int) -> np.ndarray:
+    out = np.zeros(n, np.int64)
+    lab = labels.ravel()
+    for p in range(lab.size):
+        out[lab[p]] += 1
+    return out
+
+
+def label_counts(labels: np.ndarray, n: int) -> np.ndarray:
+    """(n,) cells per label 0..n-1 of ``labels`` (non-negative, < n): ``np.bincount``
+    without its conversion to 64 bits."""
+    return _label_counts(np.ascontiguousarray(labels), int(n))

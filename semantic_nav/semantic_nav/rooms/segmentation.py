@@ -37,6 +37,7 @@ from semantic_nav.rooms.seg_config import RoomConfig
 from semantic_nav.rooms.seg_kernels import (
     first_cells,
     flood,
+    label_counts,
     label_max,
     label_moments,
     parents,
@@ -292,9 +293,9 @@ def clutter(free: np.ndarray, resolution: float, config: RoomConfig) -> np.ndarr
 
 def _components(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
     """8-connected components: (count incl. background, (H, W) int32 labels, areas)."""
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.view(np.uint8), connectivity=8,
-                                                        ltype=cv2.CV_32S)
-    return n, lab, stats[:, cv2.CC_STAT_AREA].astype(np.int64)
+    # without OpenCV's statistics: they cost three times the labelling itself
+    n, lab = cv2.connectedComponents(mask.view(np.uint8), connectivity=8, ltype=cv2.CV_32S)
+    return n, lab, label_counts(lab, n)
 
 
 def _seeds(dist: np.ndarray, resolution: float, config: RoomConfig) -> np.ndarray:
