@@ -237,6 +237,13 @@ def test_ids_persist_when_the_grid_grows():
     assert np.array_equal(second.labels[7:-3, 11:-40], first.labels)
 
 
+def test_a_previous_result_at_another_resolution_only_keeps_ids_unused():
+    first = segment_rooms(two_rooms(), RES)
+    coarse = two_rooms()[::2, ::2]
+    second = segment_rooms(coarse, 2 * RES, previous=first)
+    assert sorted(r.id for r in second.rooms) == [3, 4]
+
+
 def test_a_new_room_gets_a_fresh_id():
     first = segment_rooms(two_rooms(), RES)
     free = two_rooms()

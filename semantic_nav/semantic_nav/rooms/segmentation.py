@@ -108,7 +108,8 @@ def segment_rooms(free: np.ndarray, resolution: float, config: RoomConfig = DEFA
         free: (H, W) bool, known-free cells (row 0 at y = origin).
         resolution: cell edge [m/cell].
         config: segmentation parameters.
-        previous: the last result on this map; ids of rooms that persist are kept.
+        previous: the last result on this map; ids of rooms that persist are kept (at another
+            resolution only its ``next_id`` is: the new rooms get fresh ids).
         offset: (rows, cols) to add to a cell of ``previous`` to get the same cell in
             ``free`` (a growing grid that gained rows/cols below/left of its origin).
 
@@ -132,6 +133,9 @@ def segment_rooms(free: np.ndarray, resolution: float, config: RoomConfig = DEFA
                          f'max_cells = {config.max_cells}')
     resolution = float(resolution)
     next_id = previous.next_id if previous is not None else 1
+    if previous is not None and not math.isclose(previous.resolution, resolution,
+                                                 rel_tol=1e-6):
+        previous = None        # cells of another size: no overlap to match (ids stay unused)
     if free.size == 0 or not free.any():
         return empty_segmentation(free.shape, resolution, next_id)
     free = free.astype(bool, copy=False)
