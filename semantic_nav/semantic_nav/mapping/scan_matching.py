@@ -176,8 +176,10 @@ def _normal_equations(moved, dist, idx, points, normals, planarity, px, py, hube
 
 
 def icp(query: np.ndarray, reference: ReferenceCloud, initial: np.ndarray, iterations: int,
-        max_distance: float, huber: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
-    """Point-to-line ICP from ``initial``; returns (pose, translation Hessian (2, 2))."""
+        max_distance: float, huber: float = 0.05,
+        tolerance: tuple[float, float] = (1e-5, 1e-6)) -> tuple[np.ndarray, np.ndarray]:
+    """Point-to-line ICP from ``initial``, until a step is below ``tolerance`` ([m], [rad]);
+    returns (pose, translation Hessian (2, 2))."""
     pose = np.asarray(initial, dtype=np.float64).copy()
     hessian = np.zeros((3, 3))
     for _ in range(iterations):
@@ -194,7 +196,8 @@ def icp(query: np.ndarray, reference: ReferenceCloud, initial: np.ndarray, itera
         except np.linalg.LinAlgError:
             break
         pose += step
-        if abs(step[0]) < 1e-5 and abs(step[1]) < 1e-5 and abs(step[2]) < 1e-6:
+        if abs(step[0]) < tolerance[0] and abs(step[1]) < tolerance[0] and \
+                abs(step[2]) < tolerance[1]:
             break
     pose[2] = (pose[2] + math.pi) % (2 * math.pi) - math.pi
     return pose, hessian[:2, :2]
@@ -218,8 +221,10 @@ def _refused(kind: str, guess: np.ndarray | None, reason: str, **result) -> Matc
 
 def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
           window: tuple[float, float, float], resolution: float, angle_step: float,
-          icp_iterations: int, icp_max_distance: float, gates: MatchGates) -> MatchResult:
-    """Correlative search in ``window`` around ``guess``, ICP, then the gates."""
+          icp_iterations: int, icp_max_distance: float, gates: MatchGates,
+          icp_tolerance: tuple[float, float] = (1e-5, 1e-6)) -> MatchResult:
+    """Correlative search in ``window`` around ``guess``, ICP (until a step is below
+    ``icp_tolerance`` [m], [rad]), then the gates."""
     guess = np.asarray(guess, dtype=np.float64)
     if len(query) < gates.min_points or len(reference) < gates.min_points:
         return _refused('too_few_points', guess, f'too few points ({len(query)} query, '
@@ -247,7 +252,8 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
     # bound (>= the gate's margin) when no distinct pose scored within it
     margin = math.nan if math.isnan(found.runner_up) else \
         (score - found.runner_up) / score if score > 0 else 0.0
-    pose, hessian = icp(query, reference, seed, icp_iterations, icp_max_distance)
+    pose, hessian = icp(query, reference, seed, icp_iterations, icp_max_distance,
+                        tolerance=icp_tolerance)
     dist, _ = reference.tree.query(transform(query, pose))
     inliers = dist <= gates.inlier_distance
     fraction = float(np.mean(inliers))

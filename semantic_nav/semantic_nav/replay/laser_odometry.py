@@ -104,9 +104,10 @@ class LaserOdometry:
         if self._reference is not None and len(points) >= self.gates.min_points:
             sm = self.config.scan_matching
             # a coarse correlative grid (0.1 m) is enough: ICP refines the pose
+            # ICP stops at steps below 0.1 mm / 1e-4 rad: the next scan comes 25 ms later
             result = match(points, self._reference, guess, self.window, 0.1,
                            self.angle_step, sm.icp_iterations, sm.icp_max_distance,
-                           self.gates)
+                           self.gates, icp_tolerance=(1e-4, 1e-4))
             if result.accepted:
                 self._pose = result.pose
                 self.stats.matched += 1
