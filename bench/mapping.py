@@ -259,7 +259,8 @@ def _map_carmen(log, odometry_log=None):
     from semantic_nav.mapping.mapper import SemanticMapper
     from semantic_perception.common.labels import load_label_set
 
-    mapper = SemanticMapper(carmen_config(load_mapping_config(), log), load_label_set())
+    mapper = SemanticMapper(carmen_config(load_mapping_config(), log), load_label_set(),
+                            defer_rerender=True)
     start, cpu = time.perf_counter(), time.process_time()
     feed_carmen(mapper, odometry_log or log)
     mapper.settle()

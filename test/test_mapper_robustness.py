@@ -347,11 +347,7 @@ def test_a_bayes_tree_broken_inside_isam2_is_rebuilt(drive, tmp_path):
     mapper.save(tmp_path / 'map')
 
 
-def test_a_failing_rerender_restores_the_grid_bit_for_bit(drive, monkeypatch, tmp_path):
-    rec = Recorder()
-    mapper = rec.mapper()
-    half = len(drive) // 2
-    feed(mapper, drive[:half])
+def _break_the_first_rerender(monkeypatch) -> list:
     real_rerender = SemanticMapper.rerender
     fired = []
 
@@ -363,28 +359,70 @@ def test_a_failing_rerender_restores_the_grid_bit_for_bit(drive, monkeypatch, tm
         return real_rerender(self, estimate)
 
     monkeypatch.setattr(SemanticMapper, 'rerender', half_done_rerender)
-    j = half
-    # re-renders wait for the next map read (settle): the failure happens there
-    while not fired:
-        keyframes = mapper.num_keyframes
-        feed(mapper, drive[j:j + 1])
-        j += 1
-        grid = (mapper.grid.occupancy.copy(), mapper.grid.known.copy(),
-                mapper.grid.layers.copy())
-        mapper.settle()
-    assert rec.rejected.count('rerender_failed') == 1 and mapper.num_keyframes >= keyframes
-    assert 'grid re-rendered' in rec.problems[-1]
+    return fired
+
+
+def _grid(mapper):
+    return (mapper.grid.occupancy.copy(), mapper.grid.known.copy(), mapper.grid.layers.copy())
+
+
+def _same_grid(mapper, grid) -> None:
     np.testing.assert_array_equal(mapper.grid.occupancy, grid[0])
     np.testing.assert_array_equal(mapper.grid.known, grid[1])
     np.testing.assert_array_equal(mapper.grid.layers, grid[2])
-    assert mapper._rerender_pending          # retried at the next read
-    mapper.settle()
-    assert not mapper._rerender_pending and rec.rejected.count('rerender_failed') == 1
+
+
+def test_a_failing_rerender_restores_the_grid_bit_for_bit(drive, monkeypatch, tmp_path):
+    rec = Recorder()
+    mapper = rec.mapper()
+    half = len(drive) // 2
+    feed(mapper, drive[:half])
+    fired = _break_the_first_rerender(monkeypatch)
+    j = half
+    while not fired:
+        grid = _grid(mapper)
+        keyframes = mapper.num_keyframes
+        feed(mapper, drive[j:j + 1])
+        j += 1
+    assert rec.rejected.count('scan_failed') == 1 and mapper.num_keyframes == keyframes
+    assert 'grid re-rendered' in rec.problems[-1]
+    _same_grid(mapper, grid)
     consistent(mapper)
     before = mapper.stats.accepted['scan_integrated']
     assert feed(mapper, drive[j:]) == []
     assert mapper.stats.accepted['scan_integrated'] > before + 5
     consistent(mapper)
+    mapper.save(tmp_path / 'map')
+
+
+def test_a_failing_deferred_rerender_is_rolled_back_and_retried(drive, monkeypatch, tmp_path):
+    rec = Recorder()
+    mapper = SemanticMapper(load_mapping_config(), OFFICE, on_reject=rec.reject,
+                            log=rec.log.append, defer_rerender=True)
+    half = len(drive) // 2
+    feed(mapper, drive[:half])
+    fired = _break_the_first_rerender(monkeypatch)
+    j = half
+    # deferred re-renders happen at the next map read (settle): the failure happens there
+    while not fired:
+        feed(mapper, drive[j:j + 1])
+        j += 1
+        grid = _grid(mapper)
+        mapper.settle()
+    assert rec.rejected.count('rerender_failed') == 1
+    assert 'grid re-rendered' in rec.problems[-1]
+    _same_grid(mapper, grid)
+    assert mapper._rerender_pending          # retried at the next read
+    mapper.settle()
+    assert not mapper._rerender_pending and rec.rejected.count('rerender_failed') == 1
+    consistent(mapper)
+    assert feed(mapper, drive[j:]) == []
+    # the result of the deferred mapper equals an eager one's on the same drive
+    eager = SemanticMapper(load_mapping_config(), OFFICE)
+    monkeypatch.undo()
+    feed(eager, drive)
+    np.testing.assert_allclose(mapper.keyframe_poses(), eager.keyframe_poses(), atol=1e-9)
+    assert mapper.snapshot().geometry == eager.snapshot().geometry
     mapper.save(tmp_path / 'map')
 
 

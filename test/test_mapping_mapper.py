@@ -78,10 +78,7 @@ def corridor_runs():
 def test_loop_closure_moves_the_observations_onto_the_true_map(corridor_runs):
     world, truth, runs = corridor_runs
     closed, reference, drifted = runs['closed'], runs['truth'], runs['open']
-    # the closures moved keyframes; their re-render waits for the first read of the map
-    assert len(closed.loop_closures) >= 2 and closed._rerender_pending
-    closed.settle()
-    assert closed.stats.rerenders >= 1 and not closed._rerender_pending
+    assert len(closed.loop_closures) >= 2 and closed.stats.rerenders >= 1
     # keyframe poses end up near the truth
     index = closed.keyframe_stamps() // DT - 1
     error = np.hypot(*(closed.keyframe_poses()[:, :2] - truth[index, :2]).T)

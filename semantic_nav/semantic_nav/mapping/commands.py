@@ -112,7 +112,7 @@ def _cmd_map_carmen(args: argparse.Namespace) -> int:
         config = config.with_section('loop_closure', enabled=False)
     messages: list[str] = []
     mapper = SemanticMapper(config, labels, log=messages.append if not args.verbose else
-                            (lambda m: print(m, file=sys.stderr)))
+                            (lambda m: print(m, file=sys.stderr)), defer_rerender=True)
     start, cpu = time.perf_counter(), time.process_time()
     with Progress(len(log.scans), 'mapping', unit='scan') as bar:
         feed_carmen(mapper, log, bar)

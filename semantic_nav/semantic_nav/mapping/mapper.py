@@ -159,8 +159,12 @@ class SemanticMapper:
 
     def __init__(self, config: MappingConfig, labels: LabelSet | MapLabels,
                  on_reject: Callable[[str, str], None] | None = None,
-                 log: Callable[[str], None] | None = None):
+                 log: Callable[[str], None] | None = None, defer_rerender: bool = False):
         self.config = config
+        self.defer_rerender = defer_rerender
+        """True: re-renders wait for the next map read (:meth:`settle`), one for all the
+        optimisations in between (batch jobs: map-carmen, the replay); False: after every
+        optimisation, inside the item that caused it (the live node)."""
         self.labels = labels if isinstance(labels, MapLabels) else MapLabels.from_label_set(
             labels)
         self._on_reject = on_reject
@@ -750,9 +754,11 @@ class SemanticMapper:
         if len(estimate) > n_old:
             self._rendered = np.vstack([self._rendered, estimate[n_old:]])
         if n_old:
-            # the old keyframes are re-rendered when the map is next read (settle()): one
-            # re-render for all the optimisations in between, not one each
+            # deferred: the old keyframes are re-rendered when the map is next read
+            # (settle()), once for all the optimisations in between
             self._rerender_pending = True
+            if not self.defer_rerender:
+                self._settle_now()
 
     def settle(self) -> None:
         """Bring the grid up to the current estimate: re-render the keyframes the

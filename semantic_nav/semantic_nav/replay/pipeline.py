@@ -259,7 +259,7 @@ def _laser_mount(source: BagSource, found: dict, config: ReplayConfig, mapping_c
 def _run(source: BagSource, found: dict, config: ReplayConfig, labels: LabelSet,
          mapping_config, result: ReplayResult, progress: bool | None) -> None:
     # the mapper counts every rejection in mapper.stats.rejected (merged below)
-    mapper = SemanticMapper(mapping_config, labels)
+    mapper = SemanticMapper(mapping_config, labels, defer_rerender=True)
     stage = _PosteriorStage(labels, config, result.posterior_source) \
         if result.posterior_source != 'none' else None
     laser_odom = LaserOdometry(mapping_config) if result.odometry_source == 'laser' else None
