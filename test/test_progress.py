@@ -4,6 +4,7 @@ terminal with rate and ETA, silent in pipes and CI, never on stdout."""
 from __future__ import annotations
 
 import io
+from pathlib import Path
 
 import pytest
 
@@ -60,7 +61,7 @@ def test_environment_override_and_explicit_off(monkeypatch):
 def test_optimize_graph_draws_on_stderr_and_stdout_is_the_same(monkeypatch, capsys):
     from semantic_nav.cli import main
 
-    graph = 'test/data/pose-graphs/w100.graph'
+    graph = str(Path(__file__).parent / 'data' / 'pose-graphs' / 'w100.graph')
     assert main(['optimize-graph', graph]) == 0
     quiet = capsys.readouterr()
     assert 'Gauss-Newton:' not in quiet.err          # pytest's capture is not a terminal
