@@ -254,7 +254,9 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
         (score - found.runner_up) / score if score > 0 else 0.0
     pose, hessian = icp(query, reference, seed, icp_iterations, icp_max_distance,
                         tolerance=icp_tolerance)
-    dist, _ = reference.tree.query(transform(query, pose))
+    # only distances within the inlier bound matter (the rest are outliers: inf)
+    dist, _ = reference.tree.query(transform(query, pose),
+                                   distance_upper_bound=gates.inlier_distance * (1 + 1e-9))
     inliers = dist <= gates.inlier_distance
     fraction = float(np.mean(inliers))
     rmse = float(np.sqrt(np.mean(dist[inliers] ** 2))) if np.any(inliers) else math.inf
