@@ -220,6 +220,8 @@ def test_cli_replay(world, tmp_path, capsys):
     assert main(['replay', str(world.bag), '--out', str(tmp_path / 'o')]) == 0
     out = capsys.readouterr().out
     assert 'x real time' in out and 'MAP' in out and 'plan at 22:00' in out
+    rooms = next(line for line in out.splitlines() if line.startswith('rooms: '))
+    assert 'labelled' in rooms and 'doors' in rooms and 'labels right' in rooms
     # the default goal, a kitchen, is not in the map after 150 s: said, not fatal
     assert "no 'kitchen' area" in out or "labelled 'kitchen'" in out
     assert main(['replay', str(tmp_path / 'none'), '--out', str(tmp_path / 'p')]) == 2

@@ -154,6 +154,16 @@ def _print_result(result, wall: float) -> int:
     if result.area is not None:
         print(f'map-area accuracy {100 * result.area.accuracy:.1f} % '
               f'(coverage {100 * result.area.coverage:.1f} %)')
+    if result.rooms is not None:
+        rooms = result.rooms.rooms
+        labelled = sum(r.label is not None for r in rooms)
+        line = (f'rooms: {len(rooms)} ({labelled} labelled), {len(result.rooms.doors)} doors')
+        if result.room_accuracy is not None:
+            acc = result.room_accuracy
+            line += (f'; labels right {acc.correct}/{len(acc.rooms)}, room-layer map-area '
+                     f'accuracy {100 * acc.area.accuracy:.1f} % '
+                     f'(coverage {100 * acc.area.coverage:.1f} %)')
+        print(line)
     for outcome in result.plans:
         text = outcome.plan.summary() if outcome.plan is not None else outcome.error
         print(f'plan at {outcome.time}: {text}')
