@@ -144,7 +144,7 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
     t = _interleaved({1: threads(1), 2: threads(2)}, rounds)
     bench.add(f'{name}: 2 threads vs 1, speed-up', t[1][0] / t[2][0], 'x',
               note=f'{t[1][0] * 1e3 / len(chunk):.2f} / {t[2][0] * 1e3 / len(chunk):.2f} ms '
-                   'per crop (wall; the other helpers share the cores)')
+                   'per crop (wall)')
     plain = copy.deepcopy(model.network).to(memory_format=torch.contiguous_format)
     nchw = chunk.contiguous()
 
