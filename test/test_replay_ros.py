@@ -18,7 +18,10 @@ def test_nodes_build_a_map_and_plan_from_a_recording(tmp_path):
 
     world = generate(tmp_path / 'world', load_demo_world_config(duration=40.0), progress=False)
     config = load_replay_config(plans=PlanRequest(goal='corridor'))
-    summary = replay_with_nodes(world.bag, tmp_path / 'out', config, rate=4.0)
+    # 2x, not 4x: on a loaded 2-core machine the nodes (mapper re-renders, the room worker)
+    # fell behind at 4x, so the tf pose was 1.1 s old when the clock stopped and the goal
+    # was refused as stale (once in a fresh-clone run with another job on the cores)
+    summary = replay_with_nodes(world.bag, tmp_path / 'out', config, rate=2.0)
     assert 'played' in summary and "'scan': 401" in summary
     assert 'semantic_mapper/save_map: saved' in summary
     assert "answered semantic_goal 'corridor' with a plan" in summary
