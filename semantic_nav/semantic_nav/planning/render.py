@@ -40,8 +40,9 @@ def render_plans_png(smap: SemanticMap, plans: Sequence[Plan], path: str | os.Pa
     g = smap.geometry
     extent = (g.origin_x, g.origin_x + g.width * g.resolution,
               g.origin_y, g.origin_y + g.height * g.resolution)
+    from semantic_nav.rooms.render import opaque_rgba, room_image
+
     if rooms is not None:
-        from semantic_nav.rooms.render import room_image
 
         image = np.flipud(room_image(smap, rooms))
     else:
@@ -54,7 +55,7 @@ def render_plans_png(smap: SemanticMap, plans: Sequence[Plan], path: str | os.Pa
     fig = Figure(figsize=(width_in, min(60.0, panels * panel_in + legend_in)))
     axes = fig.subplots(panels, 1, squeeze=False)[:, 0]
     for i, ax in enumerate(axes):
-        ax.imshow(image, extent=extent, interpolation='nearest')
+        ax.imshow(opaque_rgba(image), extent=extent, interpolation='nearest')
         for door in rooms.doors if rooms is not None else ():
             (x0, y0), (x1, y1) = door.endpoints
             ax.plot([x0, x1], [y0, y1], '-', color='#d62728', lw=1.0)

@@ -25,6 +25,13 @@ _TINTS = np.array([(222, 222, 222), (204, 222, 240), (240, 222, 204), (214, 238,
                    (236, 214, 236), (238, 238, 200), (206, 232, 232)], np.uint8)
 
 
+def opaque_rgba(rgb: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 -> (H, W, 4) uint8 with alpha 255, for ``imshow``: matplotlib
+    resamples a uint8 RGBA image as it is, but first widens an RGB one to float64 RGBA (32
+    bytes a pixel, twice over: about 70 MB transient for a 60-minute replay's map)."""
+    return np.concatenate([rgb, np.full((*rgb.shape[:2], 1), 255, np.uint8)], axis=2)
+
+
 def room_image(smap: SemanticMap, layer: RoomLayer) -> np.ndarray:
     """(H, W, 3) uint8 RGB of the room layer on ``smap``, row 0 at the origin (flip to show)."""
     occ = smap.occupancy_state()
@@ -60,7 +67,8 @@ def render_rooms_png(smap: SemanticMap, layer: RoomLayer, path: str | os.PathLik
     width_in = 10.0
     fig = Figure(figsize=(width_in, min(60.0, (width_in - 1.0) * aspect + 1.6)))
     ax = fig.subplots()
-    ax.imshow(np.flipud(room_image(smap, layer)), extent=extent, interpolation='nearest')
+    ax.imshow(opaque_rgba(np.flipud(room_image(smap, layer))), extent=extent,
+              interpolation='nearest')
     for door in layer.doors:
         (x0, y0), (x1, y1) = door.endpoints
         ax.plot([x0, x1], [y0, y1], '-', color='#d62728', lw=1.6, solid_capstyle='butt')
