@@ -32,6 +32,23 @@ class Figure:
     note: str = ''
 
 
+def interleaved(fns: dict[str, Callable[[], object]], repeat: int
+                ) -> dict[str, tuple[float, float]]:
+    """{name: (wall median [s], CPU median [s])}: after one warm-up call each, the functions
+    run in turn each round, so load from other processes falls on all of them alike."""
+    for fn in fns.values():
+        fn()
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeat):
+        for name, fn in fns.items():
+            w, c = time.perf_counter(), time.process_time()
+            fn()
+            cpu[name].append(time.process_time() - c)
+            wall[name].append(time.perf_counter() - w)
+    return {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in fns}
+
+
 def time_call(fn: Callable[[], object], repeat: int = 7, number: int = 1,
               warmup: int = 1) -> float:
     """Median wall time of one call of ``fn`` [s] (``number`` calls per repeat)."""

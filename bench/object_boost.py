@@ -25,7 +25,6 @@ Figures:
 
 from __future__ import annotations
 
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -36,7 +35,7 @@ import numpy as np
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or '.').resolve() != _HERE]
 sys.path.append(str(_HERE))
-from benchlib import Bench, time_call  # noqa: E402
+from benchlib import Bench, interleaved, time_call  # noqa: E402
 
 
 def _recall(boxes_per_scene, objects_per_scene, limit: int) -> float:
@@ -62,22 +61,6 @@ def _random_weights(folder: Path, family: str) -> Path:
         path = folder / 'caffenet-random.caffemodel'
         write_caffemodel(random_caffenet(1000, seed=0), path)
     return path
-
-
-def _interleaved(fns: dict, repeat: int) -> dict[str, tuple[float, float]]:
-    """{name: (wall median [s], CPU median [s])}: the functions run in turn each round, so
-    load from other processes falls on all of them alike (as bench/planner.py does)."""
-    for fn in fns.values():
-        fn()                                   # warm-up
-    wall: dict[str, list[float]] = {k: [] for k in fns}
-    cpu: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(repeat):
-        for name, fn in fns.items():
-            w, c = time.perf_counter(), time.process_time()
-            fn()
-            cpu[name].append(time.process_time() - c)
-            wall[name].append(time.perf_counter() - w)
-    return {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in fns}
 
 
 def _agreement(exact: np.ndarray, other: np.ndarray) -> tuple[float, float, float]:
@@ -128,7 +111,7 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
                 model.forward(batch[start:start + size])
         return run
     sizes = (25, 50, 100) if bench.quick else (10, 25, 50, 100)
-    sweep = _interleaved({size: batched(size) for size in sizes}, rounds)
+    sweep = interleaved({size: batched(size) for size in sizes}, rounds)
     per_crop = {size: wall * 1e3 / n for size, (wall, _) in sweep.items()}
     best = min(per_crop, key=per_crop.get)
     bench.add(f'{name}: CNN per crop, best batch size {best}', per_crop[best], 'ms',
@@ -141,7 +124,7 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
             model.forward(chunk)
             torch.set_num_threads(2)
         return run
-    t = _interleaved({1: threads(1), 2: threads(2)}, rounds)
+    t = interleaved({1: threads(1), 2: threads(2)}, rounds)
     bench.add(f'{name}: 2 threads vs 1, speed-up', t[1][0] / t[2][0], 'x',
               note=f'{t[1][0] * 1e3 / len(chunk):.2f} / {t[2][0] * 1e3 / len(chunk):.2f} ms '
                    'per crop (wall)')
@@ -151,10 +134,10 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
     def contiguous():
         with torch.inference_mode():
             plain(nchw)
-    t = _interleaved({'nhwc': lambda: model.forward(chunk), 'nchw': contiguous}, rounds)
+    t = interleaved({'nhwc': lambda: model.forward(chunk), 'nchw': contiguous}, rounds)
     bench.add(f'{name}: channels-last vs contiguous memory, speed-up',
               t['nchw'][0] / t['nhwc'][0], 'x')
-    t = _interleaved({'fast': lambda: recipe_batch(crops, model.spec, recipe),
+    t = interleaved({'fast': lambda: recipe_batch(crops, model.spec, recipe),
                       'perception': lambda: preprocess(crops, model.spec, recipe),
                       'squeeze': lambda: preprocess(crops, model.spec, 'squeeze')}, rounds)
     bench.add(f'{name}: preprocessing of {n} crops, recipe {recipe}', t['fast'][0] * 1e3, 'ms',
@@ -177,7 +160,7 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
              ObjectBooster(exact, priors, settings, det, batch_size=best),
              'shared trunk (long sides ' + ', '.join(map(str, shared.trunk.sides)) + ' px)':
              ObjectBooster(shared, priors, settings, det, batch_size=best)}
-    timed = _interleaved({label: (lambda b=booster: b.detect(image, place='kitchen'))
+    timed = interleaved({label: (lambda b=booster: b.detect(image, place='kitchen'))
                           for label, booster in modes.items()}, reps)
     labels = list(modes)
     targets = ['', '<= 800', '<= 150']

@@ -26,7 +26,6 @@ Run: ``.venv/bin/python bench/planner.py`` (``make bench`` installs scikit-image
 from __future__ import annotations
 
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -36,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from benchlib import Bench, time_call
+from benchlib import Bench, interleaved, time_call
 
 from semantic_nav.planning.astar import astar_search, nearest_search
 from semantic_nav.planning.config import CostConfig, CostProfile, load_cost_config
@@ -92,22 +91,6 @@ def fresh_process_first_plan(cache_dir: str) -> float:
     out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
                          text=True, check=True)
     return float(out.stdout.split()[-1])
-
-
-def interleaved(fns: dict, repeat: int) -> dict[str, tuple[float, float]]:
-    """{name: (wall median [s], CPU median [s])}, the functions run in turn each round so
-    that load from other processes falls on all of them alike."""
-    for fn in fns.values():
-        fn()  # warm-up
-    wall: dict[str, list[float]] = {k: [] for k in fns}
-    cpu: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(repeat):
-        for name, fn in fns.items():
-            w, c = time.perf_counter(), time.process_time()
-            fn()
-            cpu[name].append(time.process_time() - c)
-            wall[name].append(time.perf_counter() - w)
-    return {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in fns}
 
 
 def raw_grid(seed: int = 1) -> np.ndarray:
