@@ -119,3 +119,52 @@ def test_bad_arrays_are_refused(image, match):
 def test_unknown_mode():
     with pytest.raises(ValueError, match='squeeze, center_crop, tiles'):
         preprocess(random_images(1), InputSpec.caffe(), 'letterbox')
+
+
+@pytest.mark.parametrize('family', ['caffe', 'caffe_mean_image', 'torchvision'])
+@pytest.mark.parametrize('count', [1, 3, 11])
+def test_batch_writer_equals_the_array_wide_formula(family, count):
+    """Crop by crop into the batch (many crops over threads) gives the bits of the
+    array-wide float32 form: stack, channel swap, one multiply, one subtraction."""
+    from semantic_perception.network.preprocessing import normalised_batch
+    rng = np.random.default_rng(count)
+    h, w = 6, 5
+    if family == 'torchvision':
+        spec = InputSpec.torchvision((h, w))
+        crops = [rng.integers(0, 256, (h, w, 3), dtype=np.uint8) for _ in range(count)]
+    else:
+        mean = rng.uniform(0, 255, (3, h, w)) if family == 'caffe_mean_image' else (1, 2, 3.5)
+        spec = InputSpec.caffe((h, w), mean=mean)
+        # float32 crops as Caffe's recipe makes them, some of them strided views
+        crops = [rng.uniform(0, 255, (h + 2, w + 3, 3)).astype(np.float32)[1:h + 1, 2:w + 2]
+                 for _ in range(count)]
+    stack = np.stack(crops)
+    if spec.channel_order == 'BGR':
+        stack = stack[..., ::-1]
+    expected = stack.astype(np.float32) * (spec.scale / spec.std).astype(np.float32)
+    mean = spec.mean / spec.std if spec.mean.ndim == 1 else \
+        (spec.mean / spec.std[:, None, None]).transpose(1, 2, 0)
+    expected -= mean.astype(np.float32)
+    batch = normalised_batch(crops, spec)
+    assert batch.shape == (count, 3, h, w)
+    assert batch.is_contiguous(memory_format=torch.channels_last)
+    np.testing.assert_array_equal(batch.permute(0, 2, 3, 1).numpy(), expected)
+
+
+def test_parallel_tasks_cover_every_index_and_raise_the_first_error():
+    from semantic_perception.network.preprocessing import for_each_parallel
+    seen = np.zeros(100, int)
+
+    def task(i):
+        seen[i] += 1
+    for_each_parallel(100, task)
+    assert (seen == 1).all()
+
+    def failing(i):
+        if i in (60, 70):
+            raise ImageError(f'image {i}: bad')
+    with pytest.raises(ImageError, match='image 60'):
+        for_each_parallel(100, failing)
+    with pytest.raises(ImageError, match='image 3: expected an'):
+        preprocess([np.zeros((4, 4, 3), np.uint8)] * 3 + [np.zeros((4, 4), np.uint8)] * 9,
+                   InputSpec.torchvision((4, 4)), 'squeeze')

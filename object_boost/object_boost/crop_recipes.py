@@ -7,14 +7,17 @@ recipe:
 * ``torchvision`` (``alexnet-owt``): the crop's shorter side resized to 256 with PIL's
   bilinear filter (antialiased when shrinking), the longer side ``int(256 * long / short)``,
   then the central 224 x 224 (offsets rounded). This is the perception package's own
-  ``preprocess(..., 'torchvision')`` (Pillow itself), used as it is.
+  recipe (``RECIPES['torchvision']``, Pillow itself), used as it is.
 * ``caffe`` (``bvlc_reference_caffenet``): the crop squashed to 256 x 256 bilinearly as
   ``caffe.io.resize_image`` does (float values kept, no antialiasing), then the central
   227 x 227 (offset 14). For crops of at least 9 px per side the central window never
   reaches beyond the outermost pixel centres, where OpenCV's float bilinear resize equals
   scikit-image's: about twice as fast as the perception package's numpy kernel
   (``resize_caffe_bilinear``), which smaller crops still go through (Caffe's border blend
-  with the image minimum). Then channel order and ``pixel - mean`` for the whole batch.
+  with the image minimum).
+
+Then channel order and ``(pixel * scale - mean) / std``, crop by crop into the batch
+(``BatchWriter``); each crop's resize and write is one task, spread over one thread per core.
 
 ``test/test_object_boost_recipes.py`` checks both against the recipes written literally with
 PIL and scikit-image (probabilities within 1e-4).
@@ -28,11 +31,14 @@ import cv2
 import numpy as np
 import torch
 
+from semantic_perception.images import ImageError
 from semantic_perception.network.preprocessing import (
     RECIPES,
+    BatchWriter,
     InputSpec,
     center_crop_offset,
-    preprocess,
+    check_rgb,
+    for_each_parallel,
     resize_caffe_bilinear,
 )
 
@@ -59,21 +65,23 @@ def caffe_crop(crop: np.ndarray, size: tuple[int, int] = (227, 227)) -> np.ndarr
 
 def recipe_batch(crops: Sequence[np.ndarray], spec: InputSpec, recipe: str) -> torch.Tensor:
     """RGB uint8 crops (h, w, 3), any sizes -> (N, 3, H, W) float32 channels-last network
-    input prepared by ``recipe`` (one of :data:`FAST_RECIPES`) and ``spec``'s values."""
-    if recipe == 'torchvision':
-        return preprocess(list(crops), spec, 'torchvision')[0]
-    if recipe != 'caffe':
+    input prepared by ``recipe`` (one of :data:`FAST_RECIPES`) and ``spec``'s values.
+
+    Each crop is resized and written into its slot of the batch in one task, the tasks spread
+    over the preprocessing threads (Pillow, OpenCV and numpy release the GIL)."""
+    if recipe not in FAST_RECIPES:
         raise ValueError(f'no crop path for recipe {recipe!r} (have '
                          f'{", ".join(FAST_RECIPES)})')
-    batch = np.stack([caffe_crop(c, spec.size) for c in crops])      # (N, H, W, 3) float32
-    if spec.channel_order == 'BGR':
-        batch = batch[..., ::-1]
-    x = torch.from_numpy(np.ascontiguousarray(batch))
-    gain = torch.from_numpy(spec.scale / spec.std)
-    if spec.mean.ndim == 1:
-        offset = torch.from_numpy(spec.mean / spec.std)
+    if not len(crops):
+        raise ImageError('no crops to prepare')
+    writer = BatchWriter(spec, len(crops))
+    if recipe == 'caffe':
+        def task(i: int) -> None:
+            writer.write(i, caffe_crop(crops[i], spec.size))
     else:
-        offset = torch.from_numpy(np.ascontiguousarray(
-            (spec.mean / spec.std[:, None, None]).transpose(1, 2, 0)))
-    x.mul_(gain).sub_(offset)
-    return x.permute(0, 3, 1, 2)                          # NHWC memory = channels-last
+        steps = RECIPES['torchvision']
+
+        def task(i: int) -> None:
+            writer.write(i, steps.crops(check_rgb(crops[i], i), spec.size)[0])
+    for_each_parallel(len(crops), task)
+    return writer.batch

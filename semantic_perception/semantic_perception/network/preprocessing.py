@@ -44,7 +44,9 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -159,7 +161,7 @@ def mean_image_to_input(mean: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return np.ascontiguousarray(hwc.transpose(2, 0, 1))
 
 
-def _check_rgb(image: np.ndarray, index: int) -> np.ndarray:
+def check_rgb(image: np.ndarray, index: int) -> np.ndarray:
     if not isinstance(image, np.ndarray):
         raise ImageError(f'image {index}: expected a numpy array, got {type(image).__name__}')
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
@@ -465,6 +467,100 @@ def crops_for(image: np.ndarray, size: tuple[int, int], mode: str) -> list[np.nd
                      f'{mode!r}')
 
 
+def input_affine(spec: InputSpec) -> tuple[np.ndarray, np.ndarray]:
+    """``(gain, offset)`` float32 with ``x = pixel * gain - offset`` the network input of
+    ``spec`` in its channel order: gain (3,) = scale / std, offset (3,) = mean / std, or
+    (H, W, 3) for a mean image (HWC, as the crops)."""
+    gain = (spec.scale / spec.std).astype(np.float32)
+    if spec.mean.ndim == 1:
+        offset = (spec.mean / spec.std).astype(np.float32)
+    else:
+        offset = np.ascontiguousarray(
+            (spec.mean / spec.std[:, None, None]).transpose(1, 2, 0).astype(np.float32))
+    return gain, offset
+
+
+class BatchWriter:
+    """A (count, 3, H, W) float32 network batch in channels-last memory, filled crop by crop:
+    ``write(i, crop)`` stores ``(pixel * scale - mean) / std`` of one input-sized RGB crop
+    (h, w, 3) (uint8, or float32 in 0-255 units) in the network's channel order; ``batch``
+    is the tensor.
+
+    Each crop goes straight into its slot while it is still in the cache: channel swap,
+    conversion to float and both operations in one pass, with the same float32 arithmetic (one
+    multiply, one subtraction per value) as the array-wide form it replaces -- the same bits,
+    without the four 60 MB temporaries a 100-crop batch used to cost. Different slots may be
+    written from different threads (numpy and OpenCV release the GIL)."""
+
+    def __init__(self, spec: InputSpec, count: int):
+        if count < 1:
+            raise ImageError('no crops to normalise')
+        h, w = self.size = spec.size
+        gain, offset = input_affine(spec)
+        # rows of w * 3 values: long inner loops (per-pixel (3,) broadcasting runs 3-element
+        # ones, several times slower)
+        self._gain = np.tile(gain, w)
+        self._offset = np.tile(offset, w) if offset.ndim == 1 else offset.reshape(h, w * 3)
+        self._bgr = spec.channel_order == 'BGR'
+        self._nhwc = torch.empty((count, h, w, 3), dtype=torch.float32)
+        self._rows = self._nhwc.numpy().reshape(count, h, w * 3)
+
+    def write(self, index: int, crop: np.ndarray) -> None:
+        h, w = self.size
+        if crop.shape != (h, w, 3):
+            raise ImageError(f'crop {index} has shape {crop.shape}, expected ({h}, {w}, 3)')
+        if crop.dtype not in (np.uint8, np.float32):
+            crop = crop.astype(np.float32)   # the float32 arithmetic of the others
+        # OpenCV swaps the channels contiguously (a reversed numpy view would not reshape)
+        src = cv2.cvtColor(crop, cv2.COLOR_RGB2BGR) if self._bgr else crop
+        src = src.reshape(h, w * 3)          # a view where each row's pixels are contiguous
+        row = self._rows[index]
+        np.multiply(src, self._gain, out=row, casting='unsafe')
+        np.subtract(row, self._offset, out=row)
+
+    @property
+    def batch(self) -> torch.Tensor:
+        # NHWC memory viewed as NCHW is exactly torch's channels-last layout
+        return self._nhwc.permute(0, 3, 1, 2)
+
+
+#: Fewest crops worth spreading over threads (below it the hand-over costs more).
+PARALLEL_MIN_ITEMS = 8
+
+
+@functools.lru_cache(maxsize=1)
+def _pool() -> ThreadPoolExecutor:
+    workers = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else \
+        (os.cpu_count() or 1)
+    return ThreadPoolExecutor(max(1, workers), thread_name_prefix='preprocess')
+
+
+def for_each_parallel(count: int, task: Callable[[int], None]) -> None:
+    """``task(i)`` for i in range(count), on the process's preprocessing threads (one per
+    available core) in contiguous chunks when ``count >= PARALLEL_MIN_ITEMS``, else inline.
+    For work that releases the GIL (OpenCV, Pillow, numpy); the first exception is raised."""
+    workers = _pool()._max_workers
+    if count < PARALLEL_MIN_ITEMS or workers == 1:
+        for i in range(count):
+            task(i)
+        return
+
+    def chunk(k: int) -> None:
+        for i in range(k * count // workers, (k + 1) * count // workers):
+            task(i)
+    for future in [_pool().submit(chunk, k) for k in range(workers)]:
+        future.result()
+
+
+def normalised_batch(crops: Sequence[np.ndarray], spec: InputSpec) -> torch.Tensor:
+    """Input-sized RGB crops (h, w, 3) (uint8, or float32 in 0-255 units) -> the (M, 3, H, W)
+    float32 network batch in channels-last memory (:class:`BatchWriter`), many crops spread
+    over threads."""
+    writer = BatchWriter(spec, len(crops))
+    for_each_parallel(len(crops), lambda i: writer.write(i, crops[i]))
+    return writer.batch
+
+
 def preprocess(images: Sequence[np.ndarray], spec: InputSpec, mode: str = 'auto',
                dtype: torch.dtype = torch.float32) -> tuple[torch.Tensor, np.ndarray]:
     """RGB uint8 images -> network batch.
@@ -476,26 +572,14 @@ def preprocess(images: Sequence[np.ndarray], spec: InputSpec, mode: str = 'auto'
     mode = spec.resolve(mode)
     if len(images) == 0:
         raise ImageError('no images to preprocess')
-    crops: list[np.ndarray] = []
-    owner: list[int] = []
-    for i, image in enumerate(images):
-        for crop in crops_for(_check_rgb(image, i), spec.size, mode):
-            crops.append(crop)
-            owner.append(i)
-    batch = np.stack(crops)  # (M, H, W, 3) uint8, or float32 for the Caffe recipes
-    if spec.channel_order == 'BGR':
-        batch = batch[..., ::-1]
-    # (pixel * scale - mean) / std as one multiply and one subtraction per value, in numpy:
-    # the same float32 arithmetic as torch, without waking torch's threads three times per
-    # frame (docs/perception.md, Performance)
-    x = batch.astype(np.float32)  # a C-contiguous copy
-    x *= (spec.scale / spec.std).astype(np.float32)
-    if spec.mean.ndim == 1:
-        x -= (spec.mean / spec.std).astype(np.float32)
-    else:
-        x -= (spec.mean / spec.std[:, None, None]).transpose(1, 2, 0).astype(np.float32)
-    # NHWC memory viewed as NCHW is exactly torch's channels-last layout
-    x = torch.from_numpy(x).permute(0, 3, 1, 2)
+    per_image: list[list[np.ndarray]] = [[] for _ in images]
+
+    def prepare(i: int) -> None:
+        per_image[i] = crops_for(check_rgb(images[i], i), spec.size, mode)
+    for_each_parallel(len(images), prepare)   # the resizes, one image per task
+    crops = [crop for group in per_image for crop in group]
+    owner = [i for i, group in enumerate(per_image) for _ in group]
+    x = normalised_batch(crops, spec)
     if dtype != torch.float32:
         x = x.to(dtype)
     return x, np.asarray(owner, dtype=np.int64)
