@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from object_boost.classifier import ClassifierError, ClassifierSpec
+from object_boost.classifier import ClassifierError, ClassifierSpec, load_classifier
 from object_boost.config import load_object_boost_config
 from object_boost.priors import build_place_priors, load_prior_table
 from semantic_perception.common.config import ConfigError
@@ -93,3 +93,9 @@ def test_classifier_spec_guesses_the_format(tmp_path):
     with pytest.raises(ClassifierError, match='weights.bin: cannot read'):
         ClassifierSpec(tmp_path / 'missing' / 'weights.bin').resolved_format()
     assert ClassifierSpec(Path('x.bin'), format='caffe').resolved_format() == 'caffe'
+    # the Python API with plain strings: the same Paths
+    spec = ClassifierSpec(str(zipped), prototxt='deploy.prototxt')
+    assert spec.weights == zipped and spec.prototxt == Path('deploy.prototxt')
+    assert spec.resolved_format() == 'torchvision'
+    with pytest.raises(ClassifierError, match='missing.caffemodel: weights file not found'):
+        load_classifier(ClassifierSpec(str(tmp_path / 'missing.caffemodel')))

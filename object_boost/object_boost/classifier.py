@@ -181,6 +181,11 @@ class ClassifierSpec:
     trunk_sides: tuple[int, ...] = DEFAULT_SIDES
 
     def __post_init__(self):
+        # paths given as strings (the Python API) work as the Path the YAML loader gives
+        for name in ('weights', 'prototxt', 'categories'):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, Path):
+                object.__setattr__(self, name, Path(value))
         if self.inference not in INFERENCE_MODES:
             raise ValueError(f'classifier inference must be one of '
                              f'{", ".join(INFERENCE_MODES)}, got {self.inference!r}')
