@@ -299,6 +299,20 @@ def test_conv_relu_pairs_run_fused_and_exact():
     x = (torch.randn(2, 8, 11, 11) * 5).contiguous(memory_format=torch.channels_last)
     with torch.inference_mode():
         assert torch.equal(fused(x), torch.relu(conv(x)))
+        assert torch.equal(fused(x[:1]), torch.relu(conv(x[:1])))   # a second input shape
+        packed = fused.__dict__.get('_packed_weights', {})
+        assert len(packed) == 2 or not packed       # one prepacked weight per input shape
+        # a changed weight is packed again, not served stale
+        fused.weight.mul_(-1)
+        conv.weight = fused.weight
+        assert torch.equal(fused(x), torch.relu(conv(x)))
+    # copies and pickles leave the derived oneDNN tensors behind
+    import copy
+    import io
+    twin = copy.deepcopy(fused)
+    torch.save(fused, io.BytesIO())
+    with torch.inference_mode():
+        assert torch.equal(twin(x), fused(x))
     # with gradients wanted it is the two-step form (the fused operation has no autograd)
     xg = x.clone().requires_grad_(True)
     fused(xg).sum().backward()
