@@ -6,7 +6,8 @@ see docs/perception.md):
   * float32 (the shipped default, exact): CNN forward of one 227x227 image (Places205
     CaffeNet topology) [ms] (target <= 20 ms) and batched throughput, batch 32 [images/s]
     (target >= 120), each technique paired with plain eager torch (stock layers, NCHW,
-    ``no_grad``) in the same run: channels-last memory, ``inference_mode``, the project's layers,
+    ``no_grad``) in the same run: channels-last memory, ``inference_mode``, the project's layers
+    (and the same with its light layers of a single image not confined to one thread),
     ``torch.jit.freeze``, ``torch.jit.optimize_for_inference`` (oneDNN), one thread;
   * the same network with other OpenMP wait policies (ACTIVE; libgomp's bounded spin before
     sleeping), each in a separate process (the policy is fixed when torch loads);
@@ -198,9 +199,20 @@ def bench_float32_techniques(bench: Bench, repeat: int, quick: bool) -> dict:
                 torch.set_num_threads(threads)
         return run
 
+    from semantic_perception.network.architectures import LightOnOneThread
+
+    def all_threads(module, x):
+        LightOnOneThread.enabled = False
+        try:
+            return inference(module, x)
+        finally:
+            LightOnOneThread.enabled = True
+
     variants = [
         ('+ channels-last memory', lambda x, xc: no_grad(naive_cl, xc)),
         ('+ inference_mode', lambda x, xc: inference(naive_cl, xc)),
+        ("the project's layers, light layers not on one thread",
+         lambda x, xc: all_threads(ours, xc)),
         ("the project's layers (shipped float32 path)", lambda x, xc: inference(ours, xc)),
         ('+ torch.jit.freeze', lambda x, xc: inference(freeze, xc)),
         ('+ jit.optimize_for_inference (oneDNN)', lambda x, xc: inference(onednn, xc)),
@@ -230,7 +242,9 @@ def bench_float32_techniques(bench: Bench, repeat: int, quick: bool) -> dict:
                   note=f'of {ops} kernels: convolutions, matrix products and operations on '
                   'more than 32768 elements (parallel regions: fewer = fewer thread wake-ups)')
 
-    batch_variants = variants[2:] if quick else variants
+    # (a batch is never split by layer: the light-layer variant is the shipped one there)
+    batch_variants = [v for v in (variants[2:] if quick else variants)
+                      if 'light layers' not in v[0]]
     base_all = []
     for label, fn in batch_variants:
         ours_t, base_t = paired(lambda fn=fn: fn(xb, xbc), lambda: no_grad(naive, xb),

@@ -332,3 +332,41 @@ def test_chain_fuses_conv_relu_and_keeps_the_feature_blob(net, batch):
         prob, feature = conv5(x)
         assert feature.shape[1:] == (16, 13, 13) and feature.min() >= 0
         torch.testing.assert_close(prob, chain(x)[0])
+
+
+def test_single_image_light_layers_run_on_one_thread_and_restore_the_count(net, batch):
+    """The light layers of a one-image pass run with one thread (the heavy ones with all);
+    the result equals the all-threads pass to float rounding, the thread count is restored."""
+    from semantic_perception.network import architectures as arch
+    chain = build_caffe_chain(net).eval()
+    seen = []
+
+    def record(module, args):
+        seen.append((arch.is_heavy(module), torch.get_num_threads()))
+    hooks = [m.register_forward_pre_hook(record) for m in chain.body]
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        x = batch[:1].contiguous(memory_format=torch.channels_last)
+        with torch.inference_mode():
+            prob, feature = chain(x)
+            light = {threads for heavy, threads in seen if not heavy}
+            heavy = {threads for heavy, threads in seen if heavy}
+            assert light == {1} and heavy == {2}
+            assert torch.get_num_threads() == 2
+            arch.LightOnOneThread.enabled = False
+            try:
+                seen.clear()
+                ref_prob, ref_feature = chain(x)
+                assert {threads for _, threads in seen} == {2}
+            finally:
+                arch.LightOnOneThread.enabled = True
+            seen.clear()
+            chain(batch.contiguous(memory_format=torch.channels_last))   # a batch: all threads
+            assert {threads for _, threads in seen} == {2}
+    finally:
+        for h in hooks:
+            h.remove()
+        torch.set_num_threads(before)
+    torch.testing.assert_close(prob, ref_prob, rtol=1e-5, atol=1e-7)
+    torch.testing.assert_close(feature, ref_feature, rtol=1e-5, atol=1e-6)

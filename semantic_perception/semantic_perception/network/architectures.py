@@ -143,11 +143,58 @@ class Conv2dReLU(nn.Conv2d):
         return fused
 
 
+def _softmax32(x: torch.Tensor) -> torch.Tensor:
+    return torch.softmax(x, dim=1, dtype=torch.float32)
+
+
 class Softmax32(nn.Module):
     """Softmax over dim 1 computed and returned in float32 (also for a bfloat16 network)."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return torch.softmax(x, dim=1, dtype=torch.float32)
+
+
+#: Fully connected layers with at least this many weights count as heavy (fc6, fc7, and fc8
+#: of the 1000 ImageNet classes); smaller ones are light.
+HEAVY_LINEAR_WEIGHTS = 2_000_000
+
+
+def is_heavy(module: nn.Module) -> bool:
+    """Convolutions and large fully connected layers: the layers that pay for a second thread
+    in a single-image forward pass (see :class:`LightOnOneThread`)."""
+    return isinstance(module, nn.Conv2d) or (
+        isinstance(module, nn.Linear) and module.weight.numel() >= HEAVY_LINEAR_WEIGHTS)
+
+
+class LightOnOneThread:
+    """Runs the light layers (pooling, LRN, ReLU, softmax, a small fc8) of a single-image
+    forward pass on the calling thread alone: ``with light(x): y = layer(y)``.
+
+    Why: each torch operation on more than 32768 values is an OpenMP parallel region, and with
+    sleeping (PASSIVE) threads the calling thread waits at its end for the other thread to
+    wake up -- on a virtual machine hundreds of microseconds, more than these layers cost on
+    one core. The convolutions and fc6/fc7 keep every thread. Only for batches of one image on
+    the CPU, and not while tracing; ``torch.set_num_threads`` sets the OpenMP thread count of
+    the calling thread (and MKL's), restored at once.
+    """
+
+    #: False: every layer on every thread (what the bench compares against).
+    enabled = True
+
+    def __init__(self, x: torch.Tensor):
+        self.threads = 1
+        if self.enabled and x.shape[0] == 1 and x.device.type == 'cpu' and \
+                not torch.jit.is_tracing():
+            self.threads = torch.get_num_threads()
+
+    def run(self, module: nn.Module, x: torch.Tensor, heavy: bool) -> torch.Tensor:
+        if heavy or self.threads == 1:
+            return module(x)
+        torch.set_num_threads(1)
+        try:
+            return module(x)
+        finally:
+            torch.set_num_threads(self.threads)
 
 
 class CaffeChainNet(nn.Module):
@@ -168,8 +215,9 @@ class CaffeChainNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         features = None
+        light = LightOnOneThread(x)
         for i, module in enumerate(self.body):
-            x = module(x)
+            x = light.run(module, x, is_heavy(module))
             if i == self.feature_after:
                 # later layers (fc8) read the same tensor; no later layer writes in place
                 features = x
@@ -219,14 +267,16 @@ class TorchvisionAlexNet(nn.Module):
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         f, c = self.features, self.classifier
-        x = f[2](f[0](x))                    # conv1 + relu1 (one operation), pool1
-        x = f[5](f[3](x))                    # conv2 + relu2, pool2
+        light = LightOnOneThread(x)
+        x = light.run(f[2], f[0](x), False)  # conv1 + relu1 (one operation), pool1
+        x = light.run(f[5], f[3](x), False)  # conv2 + relu2, pool2
         x = f[8](f[6](x))                    # conv3 + relu3, conv4 + relu4
-        x = f[12](f[10](x))                  # conv5 + relu5, pool5
-        x = torch.flatten(self.avgpool(x), 1)
+        x = light.run(f[12], f[10](x), False)  # conv5 + relu5, pool5
+        x = torch.flatten(light.run(self.avgpool, x, False), 1)
         x = torch.relu_(c[1](x))             # fc6 (dropout is identity at inference)
         features = torch.relu_(c[4](x))      # fc7
-        return torch.softmax(c[6](features), dim=1, dtype=torch.float32), features
+        logits = light.run(c[6], features, is_heavy(c[6]))   # fc8
+        return light.run(_softmax32, logits, False), features
 
 
 # -- building a chain from Caffe layers ------------------------------------------------------
