@@ -6,6 +6,8 @@ state_dict and as a BVLC-style ``.caffemodel``; no real ImageNet weights are ava
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 import torch
@@ -126,3 +128,44 @@ def test_detect_cli_prints_top5_before_and_after(torchvision_weights, tmp_path, 
                  str(torchvision_weights), '--max-boxes', '5', '--inference', 'shared_trunk',
                  '--preprocessing', 'squeeze']) == 0
     assert 'after' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize('family', ['torchvision', 'caffe'])
+def test_many_crops_spread_over_cores_give_the_one_batch_result(family, torchvision_weights,
+                                                                caffe_weights):
+    """Exact mode with enough crops: one worker thread per core, each with one torch thread,
+    each preparing and classifying its share -- the probabilities of the single-batch path
+    (float rounding aside), in crop order; the caller's torch thread count is kept."""
+    from object_boost import crop_recipes
+    weights = torchvision_weights if family == 'torchvision' else caffe_weights
+    classifier = load_classifier(ClassifierSpec(weights, batch_size=7, precision='float32'))
+    rng = np.random.default_rng(5)
+    crops = [rng.integers(0, 256, (int(h), int(w), 3), dtype=np.uint8)
+             for h, w in rng.integers(5, 90, (37, 2))]
+    before = torch.get_num_threads()
+    calls = []
+    original = crop_recipes.prepare_crop
+
+    def counting(crop, spec, recipe, index=0):
+        calls.append((index, threading.current_thread().name.startswith('crops')))
+        return original(crop, spec, recipe, index)
+    crop_recipes.prepare_crop = counting
+    try:
+        spread = classifier.predict(crops)
+        spread_calls = list(calls)
+        crop_recipes.SpreadOverCores.enabled = False
+        one_batch = classifier.predict(crops)
+    finally:
+        crop_recipes.SpreadOverCores.enabled = True
+        crop_recipes.prepare_crop = original
+    assert torch.get_num_threads() == before
+    assert sorted(i for i, _ in spread_calls) == list(range(37))   # each crop once
+    assert len(calls) == 2 * 37
+    # on the worker threads where there are several cores (CI may have one)
+    on_workers = {worker for _, worker in spread_calls}
+    assert on_workers == ({True} if crop_recipes.available_cores() > 1 else {False})
+    np.testing.assert_allclose(spread, one_batch, rtol=1e-5, atol=1e-8)
+    assert (spread.argmax(1) == one_batch.argmax(1)).all()
+    # few crops: no workers (below MIN_CROPS each)
+    few = classifier.predict(crops[:3])
+    np.testing.assert_allclose(few, one_batch[:3], rtol=1e-5, atol=1e-8)

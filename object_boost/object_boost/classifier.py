@@ -274,16 +274,11 @@ class AlexNetClassifier:
         self.recipe = recipe
 
     def predict(self, crops: Sequence[np.ndarray]) -> np.ndarray:
-        from object_boost.crop_recipes import FAST_RECIPES, recipe_batch
+        from object_boost.crop_recipes import FAST_RECIPES, classify_spread
         if self.recipe not in FAST_RECIPES or not len(crops):
             return self.model.predict(list(crops), mode=self.recipe,
                                       batch_size=self.batch_size).prob
-        out = []
-        for start in range(0, len(crops), self.batch_size):
-            batch = recipe_batch(crops[start:start + self.batch_size], self.model.spec,
-                                 self.recipe)
-            out.append(self.model.forward(batch)[0].numpy())
-        return np.concatenate(out)
+        return classify_spread(self.model, crops, self.recipe, self.batch_size)
 
     def describe(self) -> str:
         return f'{self.model.describe()}; exact per-crop, recipe {self.recipe}'

@@ -25,7 +25,10 @@ PIL and scikit-image (probabilities within 1e-4).
 
 from __future__ import annotations
 
+import functools
+import os
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -63,25 +66,95 @@ def caffe_crop(crop: np.ndarray, size: tuple[int, int] = (227, 227)) -> np.ndarr
     return resized[top:top + size[0], left:left + size[1]]
 
 
+def prepare_crop(crop: np.ndarray, spec: InputSpec, recipe: str, index: int = 0
+                 ) -> np.ndarray:
+    """One RGB uint8 crop -> its input-sized (H, W, 3) image by ``recipe`` (uint8 for
+    ``torchvision``, float32 0-255 for ``caffe``), before the value convention."""
+    if recipe == 'caffe':
+        return caffe_crop(crop, spec.size)
+    return RECIPES['torchvision'].crops(check_rgb(crop, index), spec.size)[0]
+
+
+def _check_recipe(recipe: str) -> None:
+    if recipe not in FAST_RECIPES:
+        raise ValueError(f'no crop path for recipe {recipe!r} (have '
+                         f'{", ".join(FAST_RECIPES)})')
+
+
 def recipe_batch(crops: Sequence[np.ndarray], spec: InputSpec, recipe: str) -> torch.Tensor:
     """RGB uint8 crops (h, w, 3), any sizes -> (N, 3, H, W) float32 channels-last network
     input prepared by ``recipe`` (one of :data:`FAST_RECIPES`) and ``spec``'s values.
 
     Each crop is resized and written into its slot of the batch in one task, the tasks spread
     over the preprocessing threads (Pillow, OpenCV and numpy release the GIL)."""
-    if recipe not in FAST_RECIPES:
-        raise ValueError(f'no crop path for recipe {recipe!r} (have '
-                         f'{", ".join(FAST_RECIPES)})')
+    _check_recipe(recipe)
     if not len(crops):
         raise ImageError('no crops to prepare')
     writer = BatchWriter(spec, len(crops))
-    if recipe == 'caffe':
-        def task(i: int) -> None:
-            writer.write(i, caffe_crop(crops[i], spec.size))
-    else:
-        steps = RECIPES['torchvision']
-
-        def task(i: int) -> None:
-            writer.write(i, steps.crops(check_rgb(crops[i], i), spec.size)[0])
-    for_each_parallel(len(crops), task)
+    for_each_parallel(len(crops), lambda i: writer.write(
+        i, prepare_crop(crops[i], spec, recipe, i)))
     return writer.batch
+
+
+class SpreadOverCores:
+    """Exact per-crop classification of many crops, data-parallel: one worker thread per
+    core takes a contiguous share of the crops, prepares it and runs the network on it with
+    one torch thread (:func:`classify_spread`).
+
+    Why: with torch's OpenMP threads a batched AlexNet forward gained only 1.3-1.7x from the
+    second core (``bench/object_boost.py``, "2 threads vs 1"): every layer ends in a barrier
+    where one thread waits for the other, and the crop preparation in between ran on one core.
+    Workers that never wait for each other keep both cores on the network, and one worker's
+    preparation overlaps the other's network. ``enabled = False`` gives the former path (one
+    batch, all torch threads), what the bench compares against. The probabilities are the
+    per-crop network's either way (batch composition changes float rounding only).
+    """
+
+    enabled = True
+    #: Fewest crops a worker gets: below it the hand-over costs more than it saves.
+    MIN_CROPS = 8
+
+    @staticmethod
+    @functools.lru_cache(maxsize=1)
+    def pool() -> ThreadPoolExecutor:
+        return ThreadPoolExecutor(available_cores(), thread_name_prefix='crops')
+
+
+def available_cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else \
+        (os.cpu_count() or 1)
+
+
+def classify_spread(model, crops: Sequence[np.ndarray], recipe: str, batch_size: int
+                    ) -> np.ndarray:
+    """(N, classes) float32 probabilities of RGB uint8 crops through ``model`` (the
+    perception package's :class:`NetworkModel`), prepared by ``recipe`` and at most
+    ``batch_size`` crops per forward pass, spread over the cores (:class:`SpreadOverCores`)
+    when there are enough crops and the network runs on the CPU."""
+    _check_recipe(recipe)
+    n = len(crops)
+    workers = min(available_cores(), n // SpreadOverCores.MIN_CROPS)
+    if not SpreadOverCores.enabled or workers <= 1 or str(model.device) != 'cpu':
+        return np.concatenate([model.forward(recipe_batch(crops[i:i + batch_size], model.spec,
+                                                          recipe))[0].numpy()
+                               for i in range(0, n, batch_size)])
+    caller_threads = torch.get_num_threads()
+
+    def share(k: int) -> np.ndarray:
+        # this worker thread's OpenMP and MKL thread counts only (both are per thread)
+        torch.set_num_threads(1)
+        first, last = k * n // workers, (k + 1) * n // workers
+        out = []
+        for start in range(first, last, batch_size):
+            stop = min(start + batch_size, last)
+            writer = BatchWriter(model.spec, stop - start)
+            for i in range(start, stop):
+                writer.write(i - start, prepare_crop(crops[i], model.spec, recipe, i))
+            out.append(model.forward(writer.batch)[0].numpy())
+        return np.concatenate(out)
+    try:
+        return np.concatenate(list(SpreadOverCores.pool().map(share, range(workers))))
+    finally:
+        # torch also keeps the last count set anywhere as the default of threads that have
+        # not used it yet: give them the caller's again
+        torch.set_num_threads(caller_threads)
