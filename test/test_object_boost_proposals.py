@@ -160,3 +160,37 @@ def test_noise_images_keep_the_strongest_groups_and_give_capped_proposals():
     for shape in ((16, 16), (48, 64), (480, 640)):
         p = propose(rng.integers(0, 256, (*shape, 3), dtype=np.uint8))
         assert 0 < len(p) <= 100
+
+
+def _select_literally(boxes, scores, count):
+    """The candidate selection as first written: np.lexsort by size then score."""
+    sizes = (boxes[:, 2] - boxes[:, 0]) * 100003 + (boxes[:, 3] - boxes[:, 1])
+    order = np.lexsort((-scores, sizes))
+    sorted_sizes = sizes[order]
+    starts = np.flatnonzero(np.r_[True, sorted_sizes[1:] != sorted_sizes[:-1]])
+    quota = max(1, count // (2 * len(starts)))
+    rank = np.arange(len(order)) - np.repeat(starts, np.diff(np.r_[starts, len(order)]))
+    chosen = order[rank < quota]
+    rest = np.setdiff1d(np.argsort(-scores, kind='stable')[:count], chosen)
+    rest = rest[np.argsort(-scores[rest], kind='stable')]
+    picked = np.concatenate([chosen, rest])[:count]
+    return picked[scores[picked] > 0]
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_candidate_selection_equals_the_lexsort_formula(seed):
+    """The cached size ranks and the two stable sorts pick exactly the boxes of the lexsort
+    form, in the same order -- also with tied scores and shuffled boxes."""
+    from object_boost.proposals import _grid, select_candidates
+    rng = np.random.default_rng(seed)
+    s = ProposalSettings()
+    boxes, rank = _grid(160, 120, s.min_box_area, s.max_aspect_ratio, s.scale_ratio, s.step)
+    assert not boxes.flags.writeable and not candidate_boxes(160, 120, s).flags.writeable
+    scores = np.round(rng.normal(size=len(boxes)), 1)      # many ties
+    for count in (7, 300, len(boxes) + 5):
+        expected = _select_literally(boxes, scores, count)
+        np.testing.assert_array_equal(select_candidates(boxes, scores, count, rank), expected)
+        np.testing.assert_array_equal(select_candidates(boxes, scores, count), expected)
+    shuffled = boxes[rng.permutation(len(boxes))]
+    np.testing.assert_array_equal(select_candidates(shuffled, scores, 300),
+                                  _select_literally(shuffled, scores, 300))

@@ -29,6 +29,7 @@ boundary-straddling penalty, inner-box subtraction, perimeter normalisation.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -270,29 +271,50 @@ def edge_groups(mag: np.ndarray, theta: np.ndarray, gamma: float = 2.0,
 # -- 3. boxes ---------------------------------------------------------------------------------
 
 def candidate_boxes(width: int, height: int, settings: ProposalSettings) -> np.ndarray:
-    """The sliding-window grid: (B, 4) int64 ``x0, y0, x1, y1`` (x1, y1 exclusive)."""
-    min_area = settings.min_box_area * width * height
-    smallest = max(4.0, math.sqrt(min_area / settings.max_aspect_ratio))
+    """The sliding-window grid: (B, 4) int64 ``x0, y0, x1, y1`` (x1, y1 exclusive).
+
+    The same for every frame of one image size: built once per size and settings and shared
+    (read-only; index or copy it to change it)."""
+    return _grid(width, height, settings.min_box_area, settings.max_aspect_ratio,
+                 settings.scale_ratio, settings.step)[0]
+
+
+def _size_ranks(boxes: np.ndarray) -> np.ndarray:
+    """(B,) rank of each box's (width, height) among the distinct sizes, ascending."""
+    sizes = (boxes[:, 2] - boxes[:, 0]) * 100003 + (boxes[:, 3] - boxes[:, 1])
+    rank = np.unique(sizes, return_inverse=True)[1].reshape(-1)
+    # 16-bit keys sort by radix (O(B)) in numpy's stable sort
+    return rank.astype(np.int16 if rank.size == 0 or rank.max() < 2 ** 15 else np.int64)
+
+
+@functools.lru_cache(maxsize=8)
+def _grid(width: int, height: int, min_box_area: float, max_aspect_ratio: float,
+          scale_ratio: float, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """(boxes (B, 4) int64, their size ranks (B,)) of :func:`candidate_boxes`, read-only."""
+    min_area = min_box_area * width * height
+    smallest = max(4.0, math.sqrt(min_area / max_aspect_ratio))
     sides = []
     side = smallest
-    while side < max(width, height) * settings.scale_ratio:
+    while side < max(width, height) * scale_ratio:
         sides.append(int(round(side)))
-        side *= settings.scale_ratio
+        side *= scale_ratio
     widths = sorted({min(s, width) for s in sides} | {width})
     heights = sorted({min(s, height) for s in sides} | {height})
     out = []
     for bw in widths:
         for bh in heights:
-            if bw * bh < min_area or max(bw / bh, bh / bw) > settings.max_aspect_ratio:
+            if bw * bh < min_area or max(bw / bh, bh / bw) > max_aspect_ratio:
                 continue
-            xs = _positions(width, bw, settings.step)
-            ys = _positions(height, bh, settings.step)
+            xs = _positions(width, bw, step)
+            ys = _positions(height, bh, step)
             gx, gy = np.meshgrid(xs, ys)
             gx, gy = gx.ravel(), gy.ravel()
             out.append(np.stack([gx, gy, gx + bw, gy + bh], 1))
-    if not out:
-        return np.zeros((0, 4), np.int64)
-    return np.concatenate(out).astype(np.int64)
+    boxes = np.concatenate(out).astype(np.int64) if out else np.zeros((0, 4), np.int64)
+    rank = _size_ranks(boxes)
+    boxes.flags.writeable = False
+    rank.flags.writeable = False
+    return boxes, rank
 
 
 def _positions(total: int, side: int, step: float) -> np.ndarray:
@@ -328,18 +350,24 @@ def prescore(boxes: np.ndarray, integral: np.ndarray, kappa: float) -> np.ndarra
     return (_box_sums(integral, boxes) - inner) / _perimeter_norm(boxes, kappa)
 
 
-def select_candidates(boxes: np.ndarray, scores: np.ndarray, count: int) -> np.ndarray:
+def select_candidates(boxes: np.ndarray, scores: np.ndarray, count: int,
+                      size_rank: np.ndarray | None = None) -> np.ndarray:
     """Indices of up to ``count`` boxes: the best of each box size first (so that every scale
-    is represented), the rest filled by the best overall."""
-    sizes = (boxes[:, 2] - boxes[:, 0]) * 100003 + (boxes[:, 3] - boxes[:, 1])
-    order = np.lexsort((-scores, sizes))
-    sorted_sizes = sizes[order]
+    is represented), the rest filled by the best overall. ``size_rank``: the boxes' size
+    ranks when known (the grid's, cached), else computed."""
+    if size_rank is None:
+        size_rank = _size_ranks(boxes)
+    # by size, then by score, ties by index: one stable sort by score, then a stable (radix)
+    # sort of that order by the small integer size rank -- np.lexsort((-scores, sizes))
+    by_score = np.argsort(-scores, kind='stable')
+    order = by_score[np.argsort(size_rank[by_score], kind='stable')]
+    sorted_sizes = size_rank[order]
     starts = np.flatnonzero(np.r_[True, sorted_sizes[1:] != sorted_sizes[:-1]])
     n_sizes = len(starts)
     quota = max(1, count // (2 * n_sizes))
     rank = np.arange(len(order)) - np.repeat(starts, np.diff(np.r_[starts, len(order)]))
     chosen = order[rank < quota]
-    rest = np.setdiff1d(np.argsort(-scores, kind='stable')[:count], chosen)
+    rest = np.setdiff1d(by_score[:count], chosen)
     rest = rest[np.argsort(-scores[rest], kind='stable')]
     picked = np.concatenate([chosen, rest])[:count]
     return picked[scores[picked] > 0]
@@ -439,11 +467,12 @@ def propose(image: np.ndarray, settings: ProposalSettings | None = None) -> Prop
         return empty
     groups = edge_groups(mag, theta, settings.gamma, settings.max_groups)
     integral = cv2.integral(mag.astype(np.float64))
-    boxes = candidate_boxes(work_w, work_h, settings)
+    boxes, size_rank = _grid(work_w, work_h, settings.min_box_area, settings.max_aspect_ratio,
+                             settings.scale_ratio, settings.step)
     if not len(boxes):
         return empty
     pre = prescore(boxes, integral, settings.kappa)
-    boxes = boxes[select_candidates(boxes, pre, settings.candidates)]
+    boxes = boxes[select_candidates(boxes, pre, settings.candidates, size_rank)]
     scores = score_boxes(boxes, groups, integral, settings.kappa)
     best = np.argsort(-scores, kind='stable')[:settings.refine]
     boxes, scores = refine_boxes(boxes[best], scores[best], groups, integral, settings)
