@@ -168,3 +168,22 @@ def test_parallel_tasks_cover_every_index_and_raise_the_first_error():
     with pytest.raises(ImageError, match='image 3: expected an'):
         preprocess([np.zeros((4, 4, 3), np.uint8)] * 3 + [np.zeros((4, 4), np.uint8)] * 9,
                    InputSpec.torchvision((4, 4)), 'squeeze')
+
+
+@pytest.mark.parametrize('shape', [(480, 640), (9, 300), (300, 9), (8, 8), (5, 700), (227, 227)])
+def test_caffe_recipe_fast_path_equals_the_caffe_kernel(shape):
+    """Where the central 227 of 256 samples lie between the outermost pixel centres the
+    Caffe recipe resizes with OpenCV; it must give Caffe's kernel's values (to float32
+    rounding), and images too small for that take the kernel itself (its border blend)."""
+    from semantic_perception.network.preprocessing import (
+        RECIPES,
+        _between_centres,
+        resize_caffe_bilinear,
+    )
+    rng = np.random.default_rng(shape[0])
+    image = rng.integers(20, 240, shape + (3,), dtype=np.uint8)   # minimum above 0
+    crop = RECIPES['caffe'].crops(image, (227, 227))[0]
+    kernel = resize_caffe_bilinear(image, (256, 256))[14:241, 14:241]
+    np.testing.assert_allclose(crop, kernel, rtol=0, atol=1e-3)
+    fast = _between_centres(shape[0], 256, 14, 227) and _between_centres(shape[1], 256, 14, 227)
+    assert fast == (min(shape) >= 9)

@@ -10,11 +10,10 @@ recipe:
   recipe (``RECIPES['torchvision']``, Pillow itself), used as it is.
 * ``caffe`` (``bvlc_reference_caffenet``): the crop squashed to 256 x 256 bilinearly as
   ``caffe.io.resize_image`` does (float values kept, no antialiasing), then the central
-  227 x 227 (offset 14). For crops of at least 9 px per side the central window never
-  reaches beyond the outermost pixel centres, where OpenCV's float bilinear resize equals
-  scikit-image's: about twice as fast as the perception package's numpy kernel
-  (``resize_caffe_bilinear``), which smaller crops still go through (Caffe's border blend
-  with the image minimum).
+  227 x 227 (offset 14): the perception package's recipe (``RECIPES['caffe']``), which
+  resizes with OpenCV where the central window lies between the outermost pixel centres
+  (crops of at least 9 px per side) and with its numpy kernel of Caffe's border blend
+  elsewhere.
 
 Then channel order and ``(pixel * scale - mean) / std``, crop by crop into the batch
 (``BatchWriter``); each crop's resize and write is one task, spread over one thread per core.
@@ -30,7 +29,6 @@ import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
-import cv2
 import numpy as np
 import torch
 
@@ -39,31 +37,17 @@ from semantic_perception.network.preprocessing import (
     RECIPES,
     BatchWriter,
     InputSpec,
-    center_crop_offset,
     check_rgb,
     for_each_parallel,
-    resize_caffe_bilinear,
 )
 
 #: Recipes :func:`recipe_batch` prepares; the classifier sends any other mode to the
 #: perception package's ``preprocess``.
 FAST_RECIPES = ('torchvision', 'caffe')
-#: Smallest crop side [px] whose central 227 of 256 samples stay between pixel centres.
-_CAFFE_INTERIOR = 9
-
 def caffe_crop(crop: np.ndarray, size: tuple[int, int] = (227, 227)) -> np.ndarray:
-    """(h, w, 3) uint8 -> the (227, 227, 3) float32 (0-255) input of Caffe's recipe."""
-    recipe = RECIPES['caffe']
-    h, w = crop.shape[:2]
-    new_h, new_w = recipe.resized_size(h, w, size)
-    top = center_crop_offset(new_h, size[0], recipe.crop_rounding)
-    left = center_crop_offset(new_w, size[1], recipe.crop_rounding)
-    if min(h, w) >= _CAFFE_INTERIOR:
-        resized = cv2.resize(crop.astype(np.float32), (new_w, new_h),
-                             interpolation=cv2.INTER_LINEAR)
-    else:
-        resized = resize_caffe_bilinear(crop, (new_h, new_w))
-    return resized[top:top + size[0], left:left + size[1]]
+    """(h, w, 3) uint8 -> the (227, 227, 3) float32 (0-255) input of Caffe's recipe
+    (the perception package's ``RECIPES['caffe']``)."""
+    return RECIPES['caffe'].crops(crop, size)[0]
 
 
 def prepare_crop(crop: np.ndarray, spec: InputSpec, recipe: str, index: int = 0

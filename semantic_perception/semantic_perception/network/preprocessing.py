@@ -334,6 +334,15 @@ def ten_crops(image: np.ndarray, size: tuple[int, int]) -> list[np.ndarray]:
     return crops + [c[:, ::-1] for c in crops]
 
 
+def _between_centres(in_size: int, out_size: int, first: int, count: int) -> bool:
+    """Whether output samples ``first .. first + count - 1`` of a bilinear resize from
+    ``in_size`` to ``out_size`` (pixel centres at ``(j + 0.5) * in / out - 0.5``) all lie
+    between the input's outermost pixel centres 0 and ``in_size - 1``."""
+    scale = in_size / out_size
+    return (first + 0.5) * scale - 0.5 >= 0.0 and \
+        (first + count - 0.5) * scale - 0.5 <= in_size - 1
+
+
 @dataclass(frozen=True)
 class Recipe:
     """A published preprocessing recipe (geometry and resize kernel; the value convention is
@@ -376,14 +385,21 @@ class Recipe:
         """The (h, w, 3) crops of one (H, W, 3) uint8 RGB image for an input of ``size``
         (h, w): uint8 for the PIL kernel, float32 in 0-255 units for Caffe's."""
         new = self.resized_size(image.shape[0], image.shape[1], size)
+        top = center_crop_offset(new[0], size[0], self.crop_rounding)
+        left = center_crop_offset(new[1], size[1], self.crop_rounding)
         if self.kernel == 'pil_bilinear':
             resized = resize_pil_bilinear(image, new)
+        elif not self.ten_crop and _between_centres(image.shape[0], new[0], top, size[0]) and \
+                _between_centres(image.shape[1], new[1], left, size[1]):
+            # the kept window samples only between the outermost pixel centres, where
+            # OpenCV's float bilinear resize is Caffe's (no border blend there): ~10x faster
+            # than the numpy kernel on a 640x480 frame
+            resized = cv2.resize(np.asarray(image, dtype=np.float32), (new[1], new[0]),
+                                 interpolation=cv2.INTER_LINEAR)
         else:
             resized = resize_caffe_bilinear(image, new)
         if self.ten_crop:
             return ten_crops(resized, size)
-        top = center_crop_offset(new[0], size[0], self.crop_rounding)
-        left = center_crop_offset(new[1], size[1], self.crop_rounding)
         return [resized[top:top + size[0], left:left + size[1]]]
 
 
