@@ -61,7 +61,7 @@ from semantic_nav.mapping.posterior_timing import PosteriorTiming, ScanRecord
 from semantic_nav.mapping.rendering import apply_event, render_all, render_threads, rerender_moved
 from semantic_nav.mapping.robot_pose import RobotPose, RobotPoseEstimator
 from semantic_nav.mapping.scan import LaserScan2D, beam_lengths, sensor_angles
-from semantic_nav.mapping.scan_matching import MatchResult
+from semantic_nav.mapping.scan_matching import MatchResult, constrained_information, points_length
 from semantic_nav.mapping.sequence import StampSequence
 from semantic_nav.mapping.sequential import sequential_match
 from semantic_nav.mapping.store import Column, ObservationStore, beam_box
@@ -99,6 +99,9 @@ class MapperStats:
     rerender_seconds: float = 0.0
     sequential_matches: int = 0
     sequential_failures: int = 0
+    sequential_constrained: int = 0
+    """Degenerate sequential matches (among the failures) whose constrained directions were
+    kept as a factor (heading and across a corridor, nothing along it)."""
     loop_attempts: int = 0
     loop_inconsistent: int = 0
     loop_free_space: int = 0
@@ -736,6 +739,21 @@ class SemanticMapper:
         else:
             self.stats.sequential_failures += 1
             self.stats.match_refused[f'sequential/{result.kind}'] += 1
+            if result.kind == 'degenerate':
+                self._add_constrained(key, result)
+
+    def _add_constrained(self, key: int, result: MatchResult) -> None:
+        """A degenerate sequential match: a factor on the directions it does constrain
+        (heading, across the corridor; :func:`~semantic_nav.mapping.scan_matching.
+        constrained_information`), none along the corridor."""
+        sm = self.config.scan_matching
+        information = constrained_information(result, sm.sigma,
+                                              points_length(self._keyframes[key].points),
+                                              sm.degeneracy_ratio)
+        if information is None:
+            return
+        self.graph.add_between(key - 1, key, result.pose, information, 'sequential')
+        self.stats.sequential_constrained += 1
 
     def _add_loop(self, h: LoopHypothesis) -> None:
         self.graph.add_between(h.other, h.keyframe, h.result.pose, h.information, 'loop',

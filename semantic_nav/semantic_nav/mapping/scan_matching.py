@@ -113,6 +113,9 @@ class MatchResult:
     score_margin: float = 0.0
     weakest: float = 0.0
     """Smallest / largest eigenvalue of the ICP translation Hessian."""
+    hessian: np.ndarray | None = None
+    """(3, 3) ICP Hessian over (x [m], y [m], θ [rad]) in the reference frame (None before
+    ICP ran or if it is not finite): which directions the scans constrain."""
     reason: str = ''
     kind: str = ''
     """Short name of the gate that refused it (diagnostics key): ``too_few_points``,
@@ -179,7 +182,8 @@ def icp(query: np.ndarray, reference: ReferenceCloud, initial: np.ndarray, itera
         max_distance: float, huber: float = 0.05,
         tolerance: tuple[float, float] = (1e-5, 1e-6)) -> tuple[np.ndarray, np.ndarray]:
     """Point-to-line ICP from ``initial``, until a step is below ``tolerance`` ([m], [rad]);
-    returns (pose, translation Hessian (2, 2))."""
+    returns (pose, Hessian (3, 3) of the weighted residuals over (x [m], y [m], θ [rad]) in
+    the reference frame, at the last linearisation)."""
     pose = np.asarray(initial, dtype=np.float64).copy()
     hessian = np.zeros((3, 3))
     for _ in range(iterations):
@@ -200,7 +204,7 @@ def icp(query: np.ndarray, reference: ReferenceCloud, initial: np.ndarray, itera
                 abs(step[2]) < tolerance[1]:
             break
     pose[2] = (pose[2] + math.pi) % (2 * math.pi) - math.pi
-    return pose, hessian[:2, :2]
+    return pose, hessian
 
 
 @dataclass(frozen=True)
@@ -260,10 +264,12 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
     inliers = dist <= gates.inlier_distance
     fraction = float(np.mean(inliers))
     rmse = float(np.sqrt(np.mean(dist[inliers] ** 2))) if np.any(inliers) else math.inf
-    w = np.linalg.eigvalsh(hessian) if np.all(np.isfinite(hessian)) else np.zeros(2)
+    finite = bool(np.all(np.isfinite(hessian)))
+    w = np.linalg.eigvalsh(hessian[:2, :2]) if finite else np.zeros(2)
     weakest = float(w[0] / w[1]) if w[1] > 0 else 0.0
     result = {'pose': pose, 'inlier_fraction': fraction, 'rmse': rmse, 'score': score,
-              'score_margin': margin, 'weakest': weakest}
+              'score_margin': margin, 'weakest': weakest,
+              'hessian': hessian if finite else None}
     if fraction < gates.min_inlier_fraction:
         return _refused('inlier_fraction', None, f'inlier fraction {fraction:.2f} < '
                         f'{gates.min_inlier_fraction:.2f}', **result)
@@ -278,6 +284,62 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
         return _refused('ambiguous', None, f'ambiguous (score margin {margin:.3f} < '
                         f'{gates.min_score_margin})', **result)
     return MatchResult(True, **result)
+
+
+#: [m] standard deviation a degenerate match puts on the direction its scans do not
+#: constrain (a corridor's axis): so large (information 1e-4 against 400 for 0.05 m) that the
+#: odometry alone decides along it, yet finite, so the information stays positive definite.
+UNCONSTRAINED_SIGMA = 100.0
+
+
+def constrained_information(result: MatchResult, sigma, length: float,
+                            degeneracy_ratio: float) -> np.ndarray | None:
+    """(3, 3) information of a between factor carrying what a degenerate match does
+    measure, or None if that is degenerate too.
+
+    A match refused by the degeneracy gate (a corridor: the ICP Hessian's translation block
+    has one eigenvalue below ``degeneracy_ratio`` of the other) still pins the heading and
+    the offset across the corridor, usually well: on the ACES building such refused
+    sequential matches had heading errors of 0.0-0.8° where the odometry's were 1.2°.
+    Keeping only those directions: the strong translation axis of the Hessian with
+    ``sigma`` (3,) [m, m, rad] (its value along that axis), the heading with ``sigma[2]``,
+    the weak axis with :data:`UNCONSTRAINED_SIGMA` (the odometry decides there, so the
+    estimate cannot jump along the corridor). None unless the Hessian restricted to (strong
+    axis, heading) is itself not degenerate by the same ratio, with the heading scaled by
+    ``length`` [m], the rms range of the query points (a heading error δθ moves them by
+    about ``length`` · δθ); and None without a Hessian (ICP did not run).
+
+    ``result.hessian`` (3, 3) is over (x, y, θ) in the reference frame; the information is
+    returned in the error coordinates of GTSAM's ``BetweenFactorPose2``: translation in the
+    frame of the measured (query) pose, the reference axes rotated by -θ of ``result.pose``.
+    """
+    h = result.hessian
+    if h is None or not np.all(np.isfinite(h)) or length <= 0:
+        return None
+    values, vectors = np.linalg.eigh(h[:2, :2])
+    if not values[1] > 0:
+        return None
+    weak, strong = vectors[:, 0], vectors[:, 1]
+    basis = np.zeros((3, 2))
+    basis[:2, 0] = strong
+    basis[2, 1] = 1.0 / length
+    kept = np.linalg.eigvalsh(basis.T @ h @ basis)
+    if not kept[1] > 0 or kept[0] / kept[1] < degeneracy_ratio:
+        return None
+    s = np.asarray(sigma, dtype=np.float64)
+    info = np.zeros((3, 3))
+    info[:2, :2] = (np.outer(strong, strong) * float(strong @ (strong / s[:2] ** 2))
+                    + np.outer(weak, weak) / UNCONSTRAINED_SIGMA ** 2)
+    info[2, 2] = 1.0 / s[2] ** 2
+    # the factor's translation error is in the measured pose's frame: e_ref = R(θ) e_err
+    c, sn = math.cos(result.pose[2]), math.sin(result.pose[2])
+    rot = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+    return rot.T @ info @ rot
+
+
+def points_length(points: np.ndarray) -> float:
+    """RMS distance [m] of points (N, 2) from their frame's origin (0 for none)."""
+    return float(np.sqrt(np.mean(np.sum(points ** 2, axis=1)))) if len(points) else 0.0
 
 
 def submap_points(clouds: list[np.ndarray], poses: np.ndarray, frame: np.ndarray) -> np.ndarray:

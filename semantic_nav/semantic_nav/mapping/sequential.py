@@ -4,6 +4,14 @@ window around the odometry guess (``scan_matching.sequential_window``).
 The reference is the previous ``scan_matching.sequential_keyframes`` keyframes on the current
 estimate, in the frame of the one just before; an accepted match becomes a Gaussian factor
 between the two (``scan_matching.sigma``), so it averages with the odometry by their sigmas.
+
+A match refused as degenerate (a corridor: one translation direction unconstrained) still
+measures what the scans do constrain: the heading and the offset across the corridor. The
+mapper adds those as a factor
+(:func:`~semantic_nav.mapping.scan_matching.constrained_information`: ``scan_matching.sigma``
+along them, nothing along the corridor, where the odometry alone decides), so the estimate
+cannot jump along the corridor and the heading does not drift with the odometry's bias where
+a building is all corridors.
 """
 
 from __future__ import annotations
