@@ -27,6 +27,12 @@ def test_aces_with_added_drift_comes_back_to_the_corrected_poses():
                                                        mapper.scan_trajectory()[1])
     assert pairs == len(log.scans)
     assert odometry.rms > 15.0 and odometry.max > 40.0     # 18 m rms, 47 m at worst
-    # measured 0.205 m rms, 0.46 m max (bench/mapping.py prints the Intel runs too)
+    # measured 0.202 m rms, 0.47 m max (bench/mapping.py prints the Intel runs too)
     assert estimate.rms < 0.25 and estimate.max < 0.7
     assert len(mapper.loop_closures) >= 15
+    # the gates after the match are counted by name too (the node publishes them)
+    stats = mapper.stats
+    assert stats.match_refused['loop/free_space'] == stats.loop_free_space > 0
+    assert stats.match_refused['loop/inconsistent'] == stats.loop_inconsistent
+    # the corridors' degenerate sequential matches keep heading and cross-track factors
+    assert 0 < stats.sequential_constrained <= stats.match_refused['sequential/degenerate']

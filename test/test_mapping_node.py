@@ -153,3 +153,65 @@ def test_node_builds_a_map_from_messages(ros_context, tmp_path):
         executor.shutdown()
         node.destroy_node()
         robot.destroy_node()
+
+
+def test_refused_matches_appear_on_diagnostics_by_gate(ros_context):
+    """A featureless corridor makes every sequential match degenerate: the node publishes the
+    mapper's count under ``match_refused/sequential/degenerate`` on /diagnostics, as a
+    counter beside the processed inputs (not as rejected input)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import LaserScan
+
+    from semantic_nav.ros.mapping_conversions import odometry_to_msg, scan_to_msg
+    from semantic_nav.ros.semantic_mapper import SemanticMapperNode
+
+    node = SemanticMapperNode(context=ros_context, parameter_overrides=[
+        Parameter('domain', value='office'), Parameter('rooms', value=False),
+        Parameter('laser_mount_source', value='config')])
+    robot = Node('robot', context=ros_context)
+    scan_pub = robot.create_publisher(LaserScan, 'scan', 50)
+    odom_pub = robot.create_publisher(Odometry, 'odom', 50)
+    diagnostics: list[DiagnosticArray] = []
+    robot.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    executor.add_node(robot)
+    corridor = syn.World(np.array([[-100, -1, 100, -1], [-100, 1, 100, 1]], float))
+
+    def reported() -> dict[str, str]:
+        """The newest /diagnostics values of the mapper node."""
+        for array in reversed(diagnostics):
+            for status in array.status:
+                if status.name.endswith('semantic_mapper'):
+                    return {kv.key: kv.value for kv in status.values}
+        return {}
+
+    try:
+        assert spin_until(executor, lambda: scan_pub.get_subscription_count() > 0
+                          and odom_pub.get_subscription_count() > 0)
+        steps = 6
+        for i in range(steps):
+            t = (i + 1) * 1_000_000_000
+            pose = Pose2D(0.6 * i, 0.0, 0.0)
+            odom_pub.publish(odometry_to_msg(t, pose))
+            scan_pub.publish(scan_to_msg(syn.simulate_scan(corridor, pose, t, beams=360,
+                                                           range_max=15.0)))
+            odom_pub.publish(odometry_to_msg(t + 500_000_000, pose))
+            spin_until(executor, lambda n=i: node.health.counts['scan'] > n, timeout_s=2.0)
+        assert spin_until(executor, lambda: node.mapper.num_keyframes == steps)
+        refused = node.mapper.stats.match_refused
+        assert refused['sequential/degenerate'] == steps - 1
+        assert spin_until(executor, lambda: reported().get(
+            'match_refused/sequential/degenerate') == str(steps - 1), timeout_s=10.0), reported()
+        values = reported()
+        assert {k for k in values if k.startswith('match_refused/')} == {
+            f'match_refused/{gate}' for gate in refused}
+        assert values['rejected/total'] == '0'       # refused matches are not rejected input
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        robot.destroy_node()

@@ -158,6 +158,7 @@ class LoopClosureSearch:
         violation, _ = free_space_violation(*beams, local)
         if violation > lc.max_free_space_violation:
             self.stats.loop_free_space += 1
+            self.stats.match_refused['loop/free_space'] += 1
             return None
         matched = compose(poses[anchor], result.pose)
         near = np.asarray(idx)[np.argmin(np.hypot(poses[idx, 0] - matched[0],
@@ -169,6 +170,7 @@ class LoopClosureSearch:
         chi2 = graph.consistency(other, key, measurement, information)
         if chi2 > lc.max_chi2:
             self.stats.loop_inconsistent += 1
+            self.stats.match_refused['loop/inconsistent'] += 1
             self._log(f'loop closure {other} -> {key} rejected: inconsistent with the graph '
                       f'(χ² {chi2:.1f} > {lc.max_chi2:g})')
             return None

@@ -106,9 +106,13 @@ class MapperStats:
     loop_inconsistent: int = 0
     loop_free_space: int = 0
     match_refused: Counter = field(default_factory=Counter)
-    """Refused scan matches by ``sequential/<gate>`` and ``loop/<gate>`` (the gate names of
-    :attr:`~semantic_nav.mapping.scan_matching.MatchResult.kind`): a refused match adds no
-    factor, so the estimate keeps the odometry (no jump)."""
+    """Refused scan matches by ``sequential/<gate>`` and ``loop/<gate>``: the gate names of
+    :attr:`~semantic_nav.mapping.scan_matching.MatchResult.kind`, and for loop closures also
+    ``loop/free_space`` and ``loop/inconsistent`` (the free-space and χ² gates after the
+    match; also in ``loop_free_space`` / ``loop_inconsistent``). A refused match adds no
+    factor, so the estimate keeps the odometry (no jump) — except that a degenerate
+    sequential match keeps the directions it constrains (``sequential_constrained``). The
+    node publishes each key on /diagnostics as ``match_refused/<key>``."""
     rollbacks: int = 0
     """Items whose processing failed and was undone (``<kind>_failed``)."""
     input_restarts: int = 0

@@ -24,7 +24,8 @@ Publishes (latched: reliable + transient local, depth 1)
   confidence, outlines, doors and the room id of every cell) and ``semantic_map/rooms/markers``
   (visualization_msgs/MarkerArray: outlines, names with confidence, doors), segmented and
   labelled in a worker thread at most every ``rooms_period`` (``rooms: false`` turns it off),
-  ``/diagnostics``.
+  ``/diagnostics`` (what was processed and refused per kind, and the refused scan matches
+  per gate: :class:`MapperHealth`).
 Broadcasts
   ``map → odom`` on ``/tf`` every ``tf_publish_period`` from its own thread (so a re-render
   never delays it), stamped the node's clock + ``transform_tolerance`` (REP-105, as SLAM nodes
@@ -46,8 +47,10 @@ import math
 import time
 import traceback
 from collections import deque
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
+from diagnostic_msgs.msg import KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped, TransformStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
 from nav_msgs.msg import Path as PathMsg
@@ -155,6 +158,27 @@ PARAMS = (
     Param('rooms_config_file', '', 'rooms.yaml to use ("" = the shipped config/rooms.yaml)',
           read_only=True),
 )
+class MapperHealth(NodeHealth):
+    """The node's :class:`NodeHealth` plus the mapper's refused scan matches on
+    ``/diagnostics``, one key per gate: ``match_refused/sequential/<gate>`` and
+    ``match_refused/loop/<gate>`` (:attr:`MapperStats.match_refused
+    <semantic_nav.mapping.mapper.MapperStats.match_refused>`), the number of matches the
+    mapper tried and refused since it started (a degenerate scan shows up as
+    ``match_refused/sequential/degenerate``). Refused matches are the mapper working as
+    intended on poor geometry, not dropped input: they neither raise the status level nor count
+    in ``rejected/total``."""
+
+    def __init__(self, node, refused: Callable[[], Mapping[str, int]]):
+        super().__init__(node)
+        self._refused = refused
+
+    def status(self):
+        status = super().status()
+        status.values += [KeyValue(key=f'match_refused/{gate}', value=str(n))
+                          for gate, n in sorted(self._refused().items())]
+        return status
+
+
 #: Scans held while the laser mount is unknown (at most; older ones are dropped and counted).
 _MOUNT_QUEUE = 400
 
@@ -171,7 +195,8 @@ class SemanticMapperNode(ManagedNode):
     def configure(self) -> None:
         self.params = declare_parameters(self, PARAMS) if not hasattr(self, 'params') \
             else self.params
-        self.health = NodeHealth(self)
+        self.health = MapperHealth(
+            self, lambda: self.mapper.stats.match_refused if self.mapper is not None else {})
         config = load_mapping_config(self.params['config_file'] or None)
         if self.params['posterior_tolerance'] >= 0:
             config = config.with_section('association',
