@@ -15,12 +15,17 @@ Figures:
     perception package's preprocess vs the former squeeze warp;
   * whole frames (proposals + crops + CNN + boost) in the three modes: exact per-crop as it
     was (squeeze, batch 50), exact batched (the reference recipe, the best
-    batch size: the default), shared trunk; targets (issue 17) <= 800 ms exact and
-    <= 150 ms shared trunk, with the speed-ups between them;
-  * agreement of the shared trunk with exact per-crop classification on the proposals of
-    synthetic scenes: top-1, top-5 (exact top-1 among the shared trunk's top 5; target
-    >= 90 %), before and after the kitchen boost. With random weights this measures the
-    approximation of the features, not what trained weights would give.
+    batch size: the default), shared trunk (the configured pyramid, box regions); targets
+    (issue 17) <= 800 ms exact and <= 150 ms shared trunk, with the speed-ups between them;
+    and two more shared-trunk settings beside it: the same pyramid as first built (whole
+    image per level, nearest level in log scale, plain head) and a finer pyramid (two more
+    levels, each doubling the long side) for agreement rather than speed, with the trunk's
+    input per frame (in frames of pixels);
+  * agreement of each shared-trunk setting with exact per-crop classification on the
+    proposals of synthetic scenes: top-1, top-5 (exact top-1 among the shared trunk's top
+    5; target >= 90 % for the default setting), and for the default before and after the
+    kitchen boost. With random weights this measures the approximation of the features,
+    not what trained weights would give.
 """
 
 from __future__ import annotations
@@ -85,6 +90,7 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
         IMAGENET_BGR_MEAN,
         AlexNetClassifier,
         ClassifierSpec,
+        SharedTrunkClassifier,
         imagenet_categories,
         load_classifier,
     )
@@ -153,48 +159,73 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
     shared = load_classifier(ClassifierSpec(weights, precision='float32',
                                             inference='shared_trunk', batch_size=best,
                                             trunk_sides=config.classifier.trunk_sides))
+    sides = shared.trunk.sides
+    # the same pyramid as first built: every level over the whole image, each box at the
+    # level nearest in log scale, the plain head
+    first = SharedTrunkClassifier(model, shared.categories, best, recipe, sides,
+                                  regions=False, shrink_penalty=1.0, pack_head=False)
+    # a finer pyramid for agreement rather than speed (each box within ~1.4x of its scale)
+    fine_sides = tuple(sides) + tuple(2 * sides[-1] * 2 ** i for i in range(2))
+    fine = SharedTrunkClassifier(model, shared.categories, best, recipe, fine_sides)
     exact.batch_size = best
+    side_text = ', '.join(map(str, sides))
+    shared_modes = {f'shared trunk (long sides {side_text} px, box regions)': shared,
+                    f'shared trunk as first built (whole levels {side_text} px)': first,
+                    'shared trunk, fine pyramid (long sides '
+                    f'{", ".join(map(str, fine_sides))} px, box regions)': fine}
     modes = {'exact per-crop, as before (squeeze, batch 50)':
              ObjectBooster(today, priors, settings, det, batch_size=50),
              f'exact batched (recipe {recipe}, batch {best})':
-             ObjectBooster(exact, priors, settings, det, batch_size=best),
-             'shared trunk (long sides ' + ', '.join(map(str, shared.trunk.sides)) + ' px)':
-             ObjectBooster(shared, priors, settings, det, batch_size=best)}
+             ObjectBooster(exact, priors, settings, det, batch_size=best)}
+    modes.update({label: ObjectBooster(c, priors, settings, det, batch_size=best)
+                  for label, c in shared_modes.items()})
     timed = interleaved({label: (lambda b=booster: b.detect(image, place='kitchen'))
                           for label, booster in modes.items()}, reps)
     labels = list(modes)
-    targets = ['', '<= 800', '<= 150']
+    targets = ['', '<= 800', '<= 150', '', '']
     for label, target in zip(labels, targets):
         wall, cpu = timed[label]
-        bench.add(f'{name} frame: {label}', wall * 1e3, 'ms', target,
-                  note=f'{n} boxes: proposals + crops + CNN + boost, float32; CPU '
-                       f'{cpu * 1e3:.0f} ms')
+        note = (f'{n} boxes: proposals + crops + CNN + boost, float32; CPU '
+                f'{cpu * 1e3:.0f} ms')
+        if label in shared_modes:
+            trunk = shared_modes[label].trunk
+            note += (f'; trunk input {trunk.last_pixels / (image.shape[0] * image.shape[1]):.2f}'
+                     f' frames of pixels in {len(trunk.last_regions)} regions')
+        bench.add(f'{name} frame: {label}', wall * 1e3, 'ms', target, note=note)
     bench.add(f'{name}: speed-up exact batched / as before',
               timed[labels[0]][0] / timed[labels[1]][0], 'x', note='interleaved runs')
     bench.add(f'{name}: speed-up shared trunk / exact batched',
               timed[labels[1]][0] / timed[labels[2]][0], 'x', note='interleaved runs')
+    bench.add(f'{name}: speed-up shared trunk / as first built',
+              timed[labels[3]][0] / timed[labels[2]][0], 'x', note='interleaved runs')
 
     # -- agreement of the shared trunk with exact per-crop classification -------------------
-    before_e, before_s, after_e, after_s = [], [], [], []
     kitchen = priors.row('kitchen')
+    exact_probs, shared_probs = [], {label: [] for label in shared_modes}
     for scene in scenes:
         boxes = propose(scene, settings).boxes
-        e = exact.predict(crop_boxes(scene, boxes, det.context))
-        s = shared.predict_boxes(scene, boxes, det.context)
-        before_e.append(e)
-        before_s.append(s)
-        after_e.append(boost(e, kitchen))
-        after_s.append(boost(s, kitchen))
-    boxes_total = sum(len(b) for b in before_e)
-    for stage, (e, s) in (('classifier', (before_e, before_s)),
-                          ('after kitchen boost', (after_e, after_s))):
-        top1, in5, overlap = _agreement(np.concatenate(e), np.concatenate(s))
-        bench.add(f'{name} shared trunk vs exact, {stage}: top-1 agreement', top1, '%',
-                  note=f'{boxes_total} boxes of {len(scenes)} synthetic scenes, RANDOM weights')
-        bench.add(f'{name} shared trunk vs exact, {stage}: top-5 agreement', in5, '%',
-                  '>= 90' if stage == 'classifier' else '',
-                  note=f"exact top-1 among the shared trunk's top 5; top-5 sets overlap "
-                       f'{overlap:.0f} %')
+        exact_probs.append(exact.predict(crop_boxes(scene, boxes, det.context)))
+        for label, classifier in shared_modes.items():
+            shared_probs[label].append(classifier.predict_boxes(scene, boxes, det.context))
+    boxes_total = sum(len(b) for b in exact_probs)
+    e = np.concatenate(exact_probs)
+    for label, probs in shared_probs.items():
+        s = np.concatenate(probs)
+        short = label.split(' (')[0]
+        default = label == labels[2]
+        for stage, (ee, ss) in (('classifier', (e, s)),
+                                ('after kitchen boost', (boost(e, kitchen),
+                                                         boost(s, kitchen)))):
+            if not default and stage != 'classifier':
+                continue
+            top1, in5, overlap = _agreement(ee, ss)
+            bench.add(f'{name} {short} vs exact, {stage}: top-1 agreement', top1, '%',
+                      note=f'{boxes_total} boxes of {len(scenes)} synthetic scenes, RANDOM '
+                           'weights')
+            bench.add(f'{name} {short} vs exact, {stage}: top-5 agreement', in5, '%',
+                      '>= 90' if default and stage == 'classifier' else '',
+                      note=f"exact top-1 among the shared trunk's top 5; top-5 sets overlap "
+                           f'{overlap:.0f} %')
 
 
 def main() -> int:

@@ -24,10 +24,12 @@ from object_boost.detector import ObjectBooster
 from object_boost.shared_trunk import (
     SharedTrunk,
     TrunkError,
-    assign_levels,
-    level_sizes,
-    recipe_window,
+    choose_levels,
+    packed_head,
+    recipe_maps,
     split_network,
+    view_regions,
+    views_of,
 )
 from semantic_perception.network import load_network
 from semantic_perception.network.caffe_io import write_caffemodel
@@ -58,21 +60,61 @@ def test_aligned_grid_reproduces_the_exact_network(weights, family, side, centre
     assert not np.allclose(other, exact, atol=1e-4)
 
 
-def test_windows_levels_and_grid_geometry():
-    boxes = np.array([[0, 0, 512, 256], [10, 10, 20, 20.]])
-    # torchvision: short side to 256, then the central 224 x 224 square
-    np.testing.assert_allclose(recipe_window(boxes[:1], 'torchvision', (224, 224)),
-                               [[144, 16, 368, 240]])
-    # caffe: 256 x 256 squash -> central 227 of each side
-    w = recipe_window(boxes[:1], 'caffe', (227, 227))
-    np.testing.assert_allclose(w[0, 2] - w[0, 0], 512 * 227 / 256)
-    np.testing.assert_allclose(recipe_window(boxes, 'squeeze', (227, 227)), boxes)
-    levels = level_sizes(480, 640, (320, 640))
-    assert levels == [(240, 320), (480, 640)]
-    # a big window goes to the coarse level, a small one to the fine level
-    np.testing.assert_array_equal(
-        assign_levels(np.array([[0, 0, 640, 480], [0, 0, 200, 200.]]), (480, 640), levels,
-                      227.0), [0, 1])
+def test_a_region_is_the_crop_the_exact_network_sees(weights):
+    # a box alone in its level: its region is its own view, zero-padded beyond like the
+    # crop; read at the box's own scale it gives the exact network's output
+    model = load_network(weights['torchvision'], vocabulary=None)
+    rng = np.random.default_rng(1)
+    image = rng.integers(0, 256, (400, 400, 3), dtype=np.uint8)
+    box = np.array([[100, 100, 324, 324]])
+    exact = model.predict([image[100:324, 100:324]], mode='squeeze').prob
+    trunk = SharedTrunk(model, 'squeeze', sides=(400,))
+    np.testing.assert_allclose(trunk.predict_boxes(image, box), exact, rtol=1e-4, atol=1e-6)
+    assert trunk.last_pixels == 224 * 224
+    # the whole image as the trunk input: the box sees its surroundings, not zeros
+    whole = SharedTrunk(model, 'squeeze', sides=(400,), regions=False)
+    assert not np.allclose(whole.predict_boxes(image, box), exact, atol=1e-4)
+    assert whole.last_pixels == 400 * 400
+
+
+def test_views_levels_and_regions():
+    boxes = np.array([[0, 0, 512, 256], [10, 10, 20, 20]])
+    # torchvision: short side to 256 (no change here), then the central 224 x 224
+    maps = recipe_maps(boxes[:1], 'torchvision', (224, 224))
+    np.testing.assert_allclose(maps, [[1.0, 144.0, 1.0, 16.0]])
+    np.testing.assert_allclose(views_of(maps, (224, 224), 256, 512), [[144, 16, 368, 240]])
+    # caffe: 256 x 256 squash (2x, 1x here), then offset 14 of the central 227
+    np.testing.assert_allclose(recipe_maps(boxes[:1], 'caffe', (227, 227)),
+                               [[2.0, 28.5, 1.0, 14.0]])
+    # squeeze: the whole crop to the input
+    np.testing.assert_allclose(recipe_maps(boxes[1:], 'squeeze', (20, 20)),
+                               [[0.5, 9.75, 0.5, 9.75]])
+    # a big box goes to the coarse level, a small one to the fine level
+    np.testing.assert_array_equal(choose_levels(np.array([0.3, 1.1]), [0.5, 1.0]), [0, 1])
+    # shrinking counts worse than enlarging: 0.75x is nearer in log scale than 1.4x
+    assert choose_levels(np.array([1.0]), [0.75, 1.4])[0] == 0
+    assert choose_levels(np.array([1.0]), [0.75, 1.4], shrink_penalty=1.6)[0] == 1
+    # overlapping views make one region, a distant one its own
+    rects, region = view_regions(np.array([[0, 0, 50, 50], [40, 40, 90, 80.],
+                                           [200, 100, 260, 150]]), 240, 320)
+    assert region[0] == region[1] != region[2]
+    np.testing.assert_allclose(rects[region[0]], [0, 0, 90, 80])
+    np.testing.assert_allclose(rects[region[2]], [200, 100, 260, 150])
+
+
+def test_packed_head_is_the_same_head(weights):
+    model = load_network(weights['caffe'], vocabulary=None)
+    split = split_network(model.network)
+    head = packed_head(split.head, 4, 'cpu', torch.float32)
+    if head is None:
+        pytest.skip('no MKL packed GEMM in this torch build')
+    assert packed_head(split.head, 4, 'cuda', torch.float32) is None
+    first = next(m for m in split.head.body if isinstance(m, torch.nn.Linear))
+    x = torch.rand(4, first.in_features // 36, 6, 6)   # the packed batch size, and another
+    with torch.inference_mode():
+        for rows in (x, x[:3]):
+            np.testing.assert_allclose(head(rows).numpy(), split.head(rows).numpy(),
+                                       rtol=1e-4, atol=1e-7)
 
 
 def test_shared_trunk_classifier_in_the_detector(weights):
@@ -109,5 +151,7 @@ def test_bad_settings_are_refused(weights):
     model = load_network(weights['caffe'], vocabulary=None)
     with pytest.raises(ValueError, match='sides'):
         SharedTrunk(model, 'caffe', sides=())
+    with pytest.raises(ValueError, match='shrink_penalty'):
+        SharedTrunk(model, 'caffe', shrink_penalty=0.5)
     assert issubclass(TrunkError, ValueError) and ClassifierError
 

@@ -286,14 +286,16 @@ class AlexNetClassifier:
 
 class SharedTrunkClassifier(AlexNetClassifier):
     """:class:`AlexNetClassifier` that also classifies boxes of a whole image from one
-    shared conv trunk (:class:`object_boost.shared_trunk.SharedTrunk`); ``predict`` on crops
+    shared conv trunk (:class:`object_boost.shared_trunk.SharedTrunk`, which ``options``
+    are passed to: ``regions``, ``shrink_penalty``, ``pack_head``); ``predict`` on crops
     stays exact."""
 
     def __init__(self, model, categories: CategoryList, batch_size: int, recipe: str,
-                 sides: Sequence[int] = DEFAULT_SIDES):
+                 sides: Sequence[int] = DEFAULT_SIDES, **options):
         super().__init__(model, categories, batch_size, recipe)
         from object_boost.shared_trunk import SharedTrunk
-        self.trunk = SharedTrunk(model, recipe, sides, batch_size=max(batch_size, 1))
+        self.trunk = SharedTrunk(model, recipe, sides, batch_size=max(batch_size, 1),
+                                 **options)
 
     def predict_boxes(self, image: np.ndarray, boxes: np.ndarray,
                       context: float = 0.0) -> np.ndarray:
@@ -303,7 +305,8 @@ class SharedTrunkClassifier(AlexNetClassifier):
 
     def describe(self) -> str:
         return (f'{self.model.describe()}; shared trunk at long sides '
-                f'{", ".join(map(str, self.trunk.sides))} px, recipe window {self.recipe}')
+                f'{", ".join(map(str, self.trunk.sides))} px'
+                f'{" (box regions)" if self.trunk.regions else ""}, recipe view {self.recipe}')
 
 
 def _mean(spec: ClassifierSpec, fmt: str):
