@@ -74,7 +74,9 @@ classifier:
                           # agreement figures in docs/object_boost.md)
   preprocessing: auto     # auto: the weights' reference recipe on each crop (torchvision for
                           # alexnet-owt, caffe for .caffemodel) | squeeze (R-CNN warp) | ...
-  trunk_sides: [320, 640] # shared_trunk: long side of each image-pyramid level [px]
+  trunk_sides: [320, 640] # shared_trunk: long side of each image-pyramid level [px], each
+                          # computed only over the regions its boxes need; [320, 640, 1280,
+                          # 2560]: better agreement, ~6x the trunk's pixels (docs)
 
 detections:
   top_k: 5                # classes reported per box, before and after boosting
