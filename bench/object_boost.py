@@ -15,7 +15,8 @@ Figures:
     perception package's preprocess vs the former squeeze warp;
   * whole frames (proposals + crops + CNN + boost) in the three modes: exact per-crop as it
     was (squeeze, batch 50), exact batched (the reference recipe, the best
-    batch size: the default), shared trunk (the configured pyramid, box regions); targets
+    batch size, one worker thread per core: the default; and the same as one batch on all
+    torch threads, as before the workers), shared trunk (the configured pyramid, box regions); targets
     (issue 17) <= 800 ms exact and <= 150 ms shared trunk, with the speed-ups between them;
     and two more shared-trunk settings beside it: the same pyramid as first built (whole
     image per level, nearest level in log scale, plain head) and a finer pyramid (two more
@@ -94,6 +95,7 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
         imagenet_categories,
         load_classifier,
     )
+    from object_boost.crop_recipes import SpreadOverCores
     from object_boost.detector import ObjectBooster, crop_boxes
     from object_boost.proposals import propose
     from semantic_perception.network import load_network
@@ -179,8 +181,19 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
              ObjectBooster(exact, priors, settings, det, batch_size=best)}
     modes.update({label: ObjectBooster(c, priors, settings, det, batch_size=best)
                   for label, c in shared_modes.items()})
-    timed = interleaved({label: (lambda b=booster: b.detect(image, place='kitchen'))
-                          for label, booster in modes.items()}, reps)
+    runs = {label: (lambda b=booster: b.detect(image, place='kitchen'))
+            for label, booster in modes.items()}
+    exact_label = list(modes)[1]
+    one_batch = 'exact batched, one batch on all torch threads (not spread over the cores)'
+
+    def not_spread(b=modes[exact_label]):
+        SpreadOverCores.enabled = False
+        try:
+            return b.detect(image, place='kitchen')
+        finally:
+            SpreadOverCores.enabled = True
+    runs[one_batch] = not_spread
+    timed = interleaved(runs, reps)
     labels = list(modes)
     targets = ['', '<= 800', '<= 150', '', '']
     for label, target in zip(labels, targets):
@@ -192,6 +205,12 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
             note += (f'; trunk input {trunk.last_pixels / (image.shape[0] * image.shape[1]):.2f}'
                      f' frames of pixels in {len(trunk.last_regions)} regions')
         bench.add(f'{name} frame: {label}', wall * 1e3, 'ms', target, note=note)
+    wall, cpu = timed[one_batch]
+    bench.add(f'{name} frame: {one_batch}', wall * 1e3, 'ms',
+              note=f'{n} boxes, float32; CPU {cpu * 1e3:.0f} ms; the exact default before '
+                   'one worker per core')
+    bench.add(f'{name}: speed-up exact spread over the cores / one batch',
+              timed[one_batch][0] / timed[exact_label][0], 'x', note='interleaved runs')
     bench.add(f'{name}: speed-up exact batched / as before',
               timed[labels[0]][0] / timed[labels[1]][0], 'x', note='interleaved runs')
     bench.add(f'{name}: speed-up shared trunk / exact batched',
