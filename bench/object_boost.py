@@ -16,8 +16,9 @@ Figures:
   * whole frames (proposals + crops + CNN + boost) in the three modes: exact per-crop as it
     was (squeeze, batch 50), exact batched (the reference recipe, the best
     batch size, one worker thread per core: the default; and the same as one batch on all
-    torch threads, as before the workers), shared trunk (the configured pyramid, box regions); targets
-    (issue 17) <= 800 ms exact and <= 150 ms shared trunk, with the speed-ups between them;
+    torch threads, as before the workers), shared trunk (the configured pyramid, box
+    regions); targets (issue 17) <= 800 ms exact and <= 150 ms shared trunk, with the
+    speed-ups between them;
     and two more shared-trunk settings beside it: the same pyramid as first built (whole
     image per level, nearest level in log scale, plain head) and a finer pyramid (two more
     levels, each doubling the long side) for agreement rather than speed, with the trunk's

@@ -169,3 +169,14 @@ def test_many_crops_spread_over_cores_give_the_one_batch_result(family, torchvis
     # few crops: no workers (below MIN_CROPS each)
     few = classifier.predict(crops[:3])
     np.testing.assert_allclose(few, one_batch[:3], rtol=1e-5, atol=1e-8)
+    # a caller who lets torch use one thread gets no workers either
+    torch.set_num_threads(1)
+    calls.clear()
+    crop_recipes.prepare_crop = counting
+    try:
+        capped = classifier.predict(crops)
+    finally:
+        crop_recipes.prepare_crop = original
+        torch.set_num_threads(before)
+    assert {worker for _, worker in calls} == {False}
+    np.testing.assert_allclose(capped, one_batch, rtol=1e-5, atol=1e-8)

@@ -97,5 +97,6 @@ def test_classifier_spec_guesses_the_format(tmp_path):
     spec = ClassifierSpec(str(zipped), prototxt='deploy.prototxt')
     assert spec.weights == zipped and spec.prototxt == Path('deploy.prototxt')
     assert spec.resolved_format() == 'torchvision'
+    assert ClassifierSpec(str(zipped), prototxt='', categories=' ').prototxt is None
     with pytest.raises(ClassifierError, match='missing.caffemodel: weights file not found'):
         load_classifier(ClassifierSpec(str(tmp_path / 'missing.caffemodel')))

@@ -3,6 +3,7 @@ and the network built from them (exact round trips, an independent reference, cl
 
 from __future__ import annotations
 
+import threading
 from dataclasses import replace
 from types import MappingProxyType
 
@@ -306,6 +307,18 @@ def test_conv_relu_pairs_run_fused_and_exact():
         fused.weight.mul_(-1)
         conv.weight = fused.weight
         assert torch.equal(fused(x), torch.relu(conv(x)))
+    # a new weight tensor (load_state_dict(assign=True)) is packed again, even where it
+    # reuses the freed address of the last one; an edit through .data after clear_packed
+    for k in range(20):
+        state = {'weight': torch.randn_like(conv.weight), 'bias': conv.bias.detach().clone()}
+        fused.load_state_dict(state, assign=True)
+        conv.weight = fused.weight
+        with torch.inference_mode():
+            assert torch.equal(fused(x), torch.relu(conv(x))), k
+    fused.weight.data.mul_(0.5)
+    fused.clear_packed()
+    with torch.inference_mode():
+        assert torch.equal(fused(x), torch.relu(conv(x)))
     # copies and pickles leave the derived oneDNN tensors behind
     import copy
     import io
@@ -336,13 +349,26 @@ def test_chain_fuses_conv_relu_and_keeps_the_feature_blob(net, batch):
 
 def test_single_image_light_layers_run_on_one_thread_and_restore_the_count(net, batch):
     """The light layers of a one-image pass run with one thread (the heavy ones with all);
-    the result equals the all-threads pass to float rounding, the thread count is restored."""
+    the result equals the all-threads pass to float rounding, the thread count is restored,
+    and no other thread sees the one-thread setting."""
     from semantic_perception.network import architectures as arch
+    from semantic_perception.network.threads import local_threads_supported
+    if not local_threads_supported():
+        pytest.skip("torch's OpenMP runtime is not reachable: light layers are not split")
     chain = build_caffe_chain(net).eval()
     seen = []
 
+    fresh = []
+
     def record(module, args):
         seen.append((arch.is_heavy(module), torch.get_num_threads()))
+        if not fresh and not arch.is_heavy(module) and torch.get_num_threads() == 1:
+            # a thread starting its torch work during a light layer keeps the default
+            out = []
+            t = threading.Thread(target=lambda: out.append(torch.get_num_threads()))
+            t.start()
+            t.join(30)
+            fresh.extend(out)
     hooks = [m.register_forward_pre_hook(record) for m in chain.body]
     before = torch.get_num_threads()
     torch.set_num_threads(2)
@@ -353,7 +379,7 @@ def test_single_image_light_layers_run_on_one_thread_and_restore_the_count(net, 
             light = {threads for heavy, threads in seen if not heavy}
             heavy = {threads for heavy, threads in seen if heavy}
             assert light == {1} and heavy == {2}
-            assert torch.get_num_threads() == 2
+            assert torch.get_num_threads() == 2 and fresh == [2]
             arch.LightOnOneThread.enabled = False
             try:
                 seen.clear()

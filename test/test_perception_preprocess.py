@@ -187,3 +187,32 @@ def test_caffe_recipe_fast_path_equals_the_caffe_kernel(shape):
     np.testing.assert_allclose(crop, kernel, rtol=0, atol=1e-3)
     fast = _between_centres(shape[0], 256, 14, 227) and _between_centres(shape[1], 256, 14, 227)
     assert fast == (min(shape) >= 9)
+
+
+def test_parallel_tasks_nested_or_capped_run_inline():
+    """A task that itself spreads work runs it inline (no pool thread waits for the pool),
+    and a caller who lets torch use one thread gets no worker threads."""
+    import threading
+
+    from semantic_perception.network.preprocessing import for_each_parallel
+    names = []
+
+    def inner(i):
+        names.append(threading.current_thread().name)
+
+    def outer(i):
+        for_each_parallel(10, inner)
+    done = threading.Event()
+    t = threading.Thread(target=lambda: (for_each_parallel(10, outer), done.set()))
+    t.start()
+    t.join(60)
+    assert done.is_set(), 'nested for_each_parallel did not finish (deadlock)'
+    assert len(names) == 100
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        names.clear()
+        for_each_parallel(20, inner)
+        assert set(names) == {threading.current_thread().name}
+    finally:
+        torch.set_num_threads(before)

@@ -182,9 +182,12 @@ class ClassifierSpec:
 
     def __post_init__(self):
         # paths given as strings (the Python API) work as the Path the YAML loader gives
+        # ('' is no file, as the YAML loader reads an empty value)
         for name in ('weights', 'prototxt', 'categories'):
             value = getattr(self, name)
-            if value is not None and not isinstance(value, Path):
+            if isinstance(value, str) and not value.strip():
+                object.__setattr__(self, name, None)
+            elif value is not None and not isinstance(value, Path):
                 object.__setattr__(self, name, Path(value))
         if self.inference not in INFERENCE_MODES:
             raise ValueError(f'classifier inference must be one of '

@@ -40,6 +40,7 @@ from semantic_perception.network.preprocessing import (
     check_rgb,
     for_each_parallel,
 )
+from semantic_perception.network.threads import local_threads_supported, set_local_threads
 
 #: Recipes :func:`recipe_batch` prepares; the classifier sends any other mode to the
 #: perception package's ``preprocess``.
@@ -89,9 +90,12 @@ class SpreadOverCores:
     second core (``bench/object_boost.py``, "2 threads vs 1"): every layer ends in a barrier
     where one thread waits for the other, and the crop preparation in between ran on one core.
     Workers that never wait for each other keep both cores on the network, and one worker's
-    preparation overlaps the other's network. ``enabled = False`` gives the former path (one
-    batch, all torch threads), what the bench compares against. The probabilities are the
-    per-crop network's either way (batch composition changes float rounding only).
+    preparation overlaps the other's network. At most as many workers as the caller's torch
+    thread count; each sets its own thread count only
+    (:func:`semantic_perception.network.threads.set_local_threads`). ``enabled = False``
+    gives the former path (one batch, all torch threads), what the bench compares against.
+    The probabilities are the per-crop network's either way (batch composition changes float
+    rounding only).
     """
 
     enabled = True
@@ -117,16 +121,22 @@ def classify_spread(model, crops: Sequence[np.ndarray], recipe: str, batch_size:
     when there are enough crops and the network runs on the CPU."""
     _check_recipe(recipe)
     n = len(crops)
-    workers = min(available_cores(), n // SpreadOverCores.MIN_CROPS)
+    caller_threads = torch.get_num_threads()
+    # no more workers than the caller lets torch use (``threads`` in the config, or a user's
+    # torch.set_num_threads leaving cores to other work)
+    workers = min(available_cores(), caller_threads, n // SpreadOverCores.MIN_CROPS)
     if not SpreadOverCores.enabled or workers <= 1 or str(model.device) != 'cpu':
         return np.concatenate([model.forward(recipe_batch(crops[i:i + batch_size], model.spec,
                                                           recipe))[0].numpy()
                                for i in range(0, n, batch_size)])
-    caller_threads = torch.get_num_threads()
+    local = local_threads_supported()
 
     def share(k: int) -> np.ndarray:
-        # this worker thread's OpenMP and MKL thread counts only (both are per thread)
-        torch.set_num_threads(1)
+        # one torch thread in this worker: its own OpenMP and MKL counts only, where they can
+        # be set alone; else torch's set_num_threads, whose process default the caller
+        # restores below
+        if not (local and set_local_threads(1)):
+            torch.set_num_threads(1)
         first, last = k * n // workers, (k + 1) * n // workers
         out = []
         for start in range(first, last, batch_size):
@@ -139,6 +149,7 @@ def classify_spread(model, crops: Sequence[np.ndarray], recipe: str, batch_size:
     try:
         return np.concatenate(list(SpreadOverCores.pool().map(share, range(workers))))
     finally:
-        # torch also keeps the last count set anywhere as the default of threads that have
-        # not used it yet: give them the caller's again
-        torch.set_num_threads(caller_threads)
+        if not local:
+            # torch keeps the last count set anywhere as the default of threads that have
+            # not used it yet: give them the caller's again
+            torch.set_num_threads(caller_threads)

@@ -30,6 +30,7 @@ from torch import nn
 
 from semantic_perception.network.caffe_io import CaffeLayer, CaffeNet
 from semantic_perception.network.errors import ModelFileError
+from semantic_perception.network.threads import local_threads_supported, set_local_threads
 
 # Layers with no effect at inference, and layers of a training net that are not part of it.
 _INFERENCE_NOOPS = ('Dropout', 'Split', 'Silence')
@@ -82,29 +83,43 @@ class Conv2dReLU(nn.Conv2d):
     The weight is handed to oneDNN already in the blocked layout it computes with
     (``torch.ops.mkldnn._reorder_convolution_weight``, as torch's compiler prepacks it), so a
     forward pass does not reorder every weight again: 5-17 % per convolution of a single
-    227x227 image, the same bits. One packed copy per input shape and dtype (a few MB each,
-    at most :attr:`MAX_PACKED`), rebuilt when the weight tensor changes.
+    227x227 image, the same bits. One packed copy per input shape (batch size 1 or more,
+    channels and size) and dtype, at most :attr:`MAX_PACKED`; it is rebuilt when the weight
+    is another tensor (``load_state_dict(assign=True)``, ``.to(dtype)``) or was changed in
+    place through the parameter (its version counter). An edit through ``weight.data``
+    bypasses that counter: call :meth:`clear_packed` after one.
     The parameters are an ``nn.Conv2d``'s (same state_dict keys)."""
 
     _fused_ok: dict[tuple, bool] = {}
-    #: Packed weights kept per module (input shapes seen: a batch size and the remainder).
+    #: Packed weights kept per module.
     MAX_PACKED = 8
+
+    def clear_packed(self) -> None:
+        """Forget the prepacked weights (after editing ``weight.data`` directly)."""
+        self.__dict__.pop('_packed_weights', None)
 
     def _packed(self, x: torch.Tensor) -> torch.Tensor:
         weight = self.weight
-        key = (tuple(x.shape), x.dtype, weight.data_ptr(), weight._version, weight.dtype)
+        # the layout oneDNN picks depends on the problem, not on the exact batch size: one
+        # copy for single images, one for batches (object boost's batch sizes vary by frame)
+        key = (tuple(x.shape[1:]), x.shape[0] == 1, x.dtype)
         cache = self.__dict__.setdefault('_packed_weights', {})
-        packed = cache.get(key)
-        if packed is None:
-            try:
-                packed = torch.ops.mkldnn._reorder_convolution_weight(
-                    weight, list(self.padding), list(self.stride), list(self.dilation),
-                    self.groups, list(x.shape))
-            except (RuntimeError, AttributeError, NotImplementedError):
-                packed = weight                # not in this build: oneDNN reorders per call
-            if len(cache) >= self.MAX_PACKED:
-                cache.pop(next(iter(cache)))
-            cache[key] = packed
+        entry = cache.get(key)
+        version = weight._version
+        if entry is not None and entry[0] is weight and entry[1] == version:
+            return entry[2]
+        if entry is not None and entry[0] is not weight:
+            cache.clear()                      # a replaced weight: drop all its copies
+        try:
+            packed = torch.ops.mkldnn._reorder_convolution_weight(
+                weight, list(self.padding), list(self.stride), list(self.dilation),
+                self.groups, list(x.shape))
+        except (RuntimeError, AttributeError, NotImplementedError):
+            packed = weight                    # not in this build: oneDNN reorders per call
+        if key not in cache and len(cache) >= self.MAX_PACKED:
+            cache.pop(next(iter(cache), None), None)    # another thread may have popped it
+        # the weight itself, not its address: a new tensor can reuse a freed address
+        cache[key] = (weight, version, packed)
         return packed
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -168,14 +183,15 @@ def is_heavy(module: nn.Module) -> bool:
 
 class LightOnOneThread:
     """Runs the light layers (pooling, LRN, ReLU, softmax, a small fc8) of a single-image
-    forward pass on the calling thread alone: ``with light(x): y = layer(y)``.
+    forward pass on the calling thread alone: ``light.run(layer, x, heavy)``.
 
     Why: each torch operation on more than 32768 values is an OpenMP parallel region, and with
     sleeping (PASSIVE) threads the calling thread waits at its end for the other thread to
     wake up -- on a virtual machine hundreds of microseconds, more than these layers cost on
     one core. The convolutions and fc6/fc7 keep every thread. Only for batches of one image on
-    the CPU, and not while tracing; ``torch.set_num_threads`` sets the OpenMP thread count of
-    the calling thread (and MKL's), restored at once.
+    the CPU, not while tracing, and only where the calling thread's count can be set alone
+    (:func:`semantic_perception.network.threads.set_local_threads`: torch's own
+    ``set_num_threads`` would also make 1 the default of threads starting meanwhile).
     """
 
     #: False: every layer on every thread (what the bench compares against).
@@ -184,17 +200,17 @@ class LightOnOneThread:
     def __init__(self, x: torch.Tensor):
         self.threads = 1
         if self.enabled and x.shape[0] == 1 and x.device.type == 'cpu' and \
-                not torch.jit.is_tracing():
+                not torch.jit.is_tracing() and local_threads_supported():
             self.threads = torch.get_num_threads()
 
     def run(self, module: nn.Module, x: torch.Tensor, heavy: bool) -> torch.Tensor:
         if heavy or self.threads == 1:
             return module(x)
-        torch.set_num_threads(1)
+        set_local_threads(1)
         try:
             return module(x)
         finally:
-            torch.set_num_threads(self.threads)
+            set_local_threads(self.threads)
 
 
 class CaffeChainNet(nn.Module):

@@ -272,7 +272,8 @@ def load_network(weights: str | os.PathLike, *, prototxt: str | os.PathLike | No
             default), ``bfloat16`` (faster on CPUs with AMX/AVX-512-BF16; the outputs deviate,
             ``bench/perception.py`` prints by how much) or ``auto`` (bfloat16 where the CPU
             computes it natively, else float32): both only when asked for.
-        threads: torch intra-op threads (process-wide); None leaves torch's default.
+        threads: torch intra-op threads (``torch.set_num_threads``: the calling thread's, and the
+            default of threads that have not used torch yet); None leaves torch's default.
         vocabulary: ``auto`` detects ``places205``/``places365`` from the category names.
         feature_blob: Caffe blob used as the feature (default ``fc7``).
     """

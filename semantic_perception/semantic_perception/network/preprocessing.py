@@ -45,6 +45,7 @@ import dataclasses
 import functools
 import math
 import os
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -544,19 +545,32 @@ class BatchWriter:
 PARALLEL_MIN_ITEMS = 8
 
 
+_on_pool = threading.local()
+
+
+def _mark_pool_thread() -> None:
+    _on_pool.active = True
+
+
 @functools.lru_cache(maxsize=1)
 def _pool() -> ThreadPoolExecutor:
     workers = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else \
         (os.cpu_count() or 1)
-    return ThreadPoolExecutor(max(1, workers), thread_name_prefix='preprocess')
+    return ThreadPoolExecutor(max(1, workers), thread_name_prefix='preprocess',
+                              initializer=_mark_pool_thread)
 
 
 def for_each_parallel(count: int, task: Callable[[int], None]) -> None:
-    """``task(i)`` for i in range(count), on the process's preprocessing threads (one per
-    available core) in contiguous chunks when ``count >= PARALLEL_MIN_ITEMS``, else inline.
-    For work that releases the GIL (OpenCV, Pillow, numpy); the first exception is raised."""
-    workers = _pool()._max_workers
-    if count < PARALLEL_MIN_ITEMS or workers == 1:
+    """``task(i)`` for i in range(count), on the process's preprocessing threads in
+    contiguous chunks when ``count >= PARALLEL_MIN_ITEMS``, else inline. As many threads as
+    available cores, but no more than torch may use (``torch.get_num_threads()``: a user who
+    keeps cores free for other work keeps them free here too); inline when called from one of
+    those threads (no nested waiting). For work that releases the GIL (OpenCV, Pillow,
+    numpy). An exception is raised once every chunk has ended: the one of the lowest chunk
+    that failed, i.e. of the lowest failing index."""
+    pool = _pool()
+    workers = min(pool._max_workers, torch.get_num_threads())
+    if count < PARALLEL_MIN_ITEMS or workers <= 1 or getattr(_on_pool, 'active', False):
         for i in range(count):
             task(i)
         return
@@ -564,8 +578,11 @@ def for_each_parallel(count: int, task: Callable[[int], None]) -> None:
     def chunk(k: int) -> None:
         for i in range(k * count // workers, (k + 1) * count // workers):
             task(i)
-    for future in [_pool().submit(chunk, k) for k in range(workers)]:
-        future.result()
+    futures = [pool.submit(chunk, k) for k in range(workers)]
+    errors = [f.exception() for f in futures]
+    first = next((e for e in errors if e is not None), None)
+    if first is not None:
+        raise first
 
 
 def normalised_batch(crops: Sequence[np.ndarray], spec: InputSpec) -> torch.Tensor:
