@@ -7,7 +7,8 @@ Figures (targets from issues 4 and 13):
   window, on the CSAIL closures' submaps, in the same run (same best score, evaluations and
   time ratios);
 * drift recovery: the corrected ACES (and, without --quick, Intel) logs with drift added to
-  their poses, mapped back [m ATE];
+  their poses, mapped back [m ATE]: mean and max over 8 drift seeds (target on the mean; a
+  single draw is chaotic, see ``bench_drift_recovery``), and the seed-7 draw;
 * laser odometry alone on the Deutsches Museum ROS 1 bag (no odometry, 35 Hz) [x real time];
 * scan updates/s into a 13-class grid at 0.05 m (60° camera FOV, 5 m semantic range,
   360-beam scans in a synthetic building), through the compiled kernel the mapper uses, and
@@ -288,8 +289,18 @@ def bench_csail(bench: Bench):
     return mapper
 
 
+#: Seeds of the drift added to the logs: one recovered map per seed and case.
+DRIFT_SEEDS = tuple(range(1, 9))
+
+
 def bench_drift_recovery(bench: Bench) -> None:
-    """Corrected Intel / ACES logs with drift added to their poses, mapped back."""
+    """Corrected Intel / ACES logs with drift added to their poses, mapped back.
+
+    One case's ATE from a single drift draw is chaotic: moving every drifted pose by a few
+    nanometres flips some gate decisions and moves ACES case 2 between 0.22 and 0.27 m
+    (docs/mapping.md), with this code and the one before. So the target applies to the mean
+    over :data:`DRIFT_SEEDS`; the max over them and the seed-7 draw (the former single
+    figure) are printed beside it."""
     from semantic_nav.mapping.carmen import read_carmen_log
     from semantic_nav.mapping.commands import compare_with_reference
     from semantic_nav.mapping.synthetic import drifted_log
@@ -299,12 +310,23 @@ def bench_drift_recovery(bench: Bench) -> None:
         cases += [('intel', 0.01, 1.02), ('intel', 0.02, 0.98)]
     for name, bias, scale in cases:
         log = read_carmen_log(CARMEN / f'{name}-corrected.log.gz')
-        drifted = drifted_log(log, bias, scale, (0.005, 0.002), np.random.default_rng(7))
-        mapper, wall, _ = _map_carmen(log, drifted)
-        odometry, error, _ = compare_with_reference(drifted, log, mapper.scan_trajectory()[1])
-        bench.add(f'{name} + drift ({bias} rad/m, scale {scale}): ATE rms', error.rms, 'm',
-                  '<= 0.23', note=f'drift {odometry.rms:.1f} m rms / {odometry.max:.1f} m max; '
-                  f'max {error.max:.2f} m; {len(mapper.loop_closures)} closures; {wall:.1f} s')
+        errors, walls, drift = {}, [], []
+        for seed in sorted(set(DRIFT_SEEDS) | {7}):
+            drifted = drifted_log(log, bias, scale, (0.005, 0.002), np.random.default_rng(seed))
+            mapper, wall, _ = _map_carmen(log, drifted)
+            odometry, error, _ = compare_with_reference(drifted, log,
+                                                        mapper.scan_trajectory()[1])
+            errors[seed] = error.rms
+            walls.append(wall)
+            drift.append(odometry.rms)
+        over = [errors[s] for s in DRIFT_SEEDS]
+        label = f'{name} + drift ({bias} rad/m, scale {scale})'
+        bench.add(f'{label}: ATE rms, mean of {len(over)} drift seeds', float(np.mean(over)),
+                  'm', '<= 0.23', note=f'max {max(over):.3f} m (seed '
+                  f'{max(DRIFT_SEEDS, key=errors.get)}); drift {np.mean(drift):.1f} m rms on '
+                  f'average; {np.mean(walls):.1f} s per map')
+        bench.add(f'{label}: ATE rms, seed 7', errors[7], 'm',
+                  note='one draw (the former single figure; chaotic, see the docstring)')
 
 
 def bench_laser_odometry(bench: Bench) -> None:
