@@ -19,7 +19,9 @@ see docs/perception.md):
     positive and 26,000 negative synthetic 4096-d fc7 vectors [s] with its held-out AUC, and
     scikit-learn's plain RandomForestClassifier on the same data as the baseline;
   * Bayes filter update for 220 classes [ms] (baseline: the dense-matrix transition);
-  * loading a full-size .caffemodel (230 MB) and building the network [s].
+  * loading a full-size .caffemodel (230 MB) and building the network [s];
+  * context: the memory bandwidth the machine gets during the run and fc6 alone for one image
+    (the single-image forward is bound by streaming fc6-fc8's weights, so it follows them).
 """
 
 from __future__ import annotations
@@ -423,6 +425,24 @@ def bench_filter(bench: Bench) -> None:
               time_call(lambda: model(prob, np.array([0.3])), number=2000) * 1e3, 'ms')
 
 
+def bench_memory(bench: Bench) -> None:
+    """The host's state: a single-image forward streams ~220 MB of fc6-fc8 weights, so its
+    time follows the memory bandwidth the virtual machine gets, which other tenants of the
+    host change from minute to minute."""
+    import torch
+    a = torch.ones(64 * 1024 * 1024)        # 256 MB, touched
+    b = torch.empty_like(a)
+    copy = time_call(lambda: b.copy_(a), number=5)
+    bench.add('context: memory copy bandwidth (256 MB, all threads)', 2 * a.numel() * 4 / copy
+              / 1e9, 'GB/s', note='read + write; varies with the host\'s other tenants')
+    w = torch.randn(4096, 9216)
+    x = torch.randn(1, 9216)
+    with torch.inference_mode():
+        fc6 = time_call(lambda: torch.mm(x, w.t()), number=20)
+    bench.add('context: fc6 alone, one image (151 MB of weights)', fc6 * 1e3, 'ms',
+              note=f'{w.numel() * 4 / fc6 / 1e9:.1f} GB/s of weights')
+
+
 def main() -> int:
     bench = Bench('perception', __doc__)
     # first, so that it sets OMP_WAIT_POLICY before torch loads (as the node and CLI do)
@@ -431,6 +451,7 @@ def main() -> int:
     torch.set_num_threads(_cores())
     repeat = 3 if bench.quick else 7
     load_before = os.getloadavg()[0]
+    bench_memory(bench)
     shared = bench_float32_techniques(bench, repeat, bench.quick)
     bench_models(bench, repeat, shared)
     bench_wait_policy(bench, repeat)
