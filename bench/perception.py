@@ -226,7 +226,7 @@ def bench_float32_techniques(bench: Bench, repeat: int, quick: bool) -> dict:
                                 repeat * 4)
         results[label] = median(ours_t)
         base_all += base_t
-        shipped = label.startswith("the project's")
+        shipped = label.endswith('(shipped float32 path)')
         bench.add(f'float32 forward 1x227x227: {label}', median(ours_t) * 1e3, 'ms',
                   target='<= 20' if shipped else '',
                   note=f'{median(base_t) / median(ours_t):.2f}x plain eager (paired, '
@@ -252,7 +252,7 @@ def bench_float32_techniques(bench: Bench, repeat: int, quick: bool) -> dict:
         ours_t, base_t = paired(lambda fn=fn: fn(xb, xbc), lambda: no_grad(naive, xb),
                                 max(2, repeat // 2))
         base_all += base_t
-        shipped = label.startswith("the project's")
+        shipped = label.endswith('(shipped float32 path)')
         bench.add(f'float32 batched throughput (batch {batch}): {label}',
                   batch / median(ours_t), 'images/s', target='>= 120' if shipped else '',
                   note=f'{median(base_t) / median(ours_t):.2f}x plain eager (paired)')
