@@ -14,8 +14,8 @@ Figures:
     batch size, 2 vs 1 threads, channels-last vs contiguous memory, per-crop recipe vs the
     perception package's preprocess vs the former squeeze warp;
   * whole frames (proposals + crops + CNN + boost) in the three modes: exact per-crop as it
-    was (squeeze, batch 50), exact batched (the reference recipe, the best
-    batch size, one worker thread per core: the default; and the same as one batch on all
+    was (squeeze, batch 50), exact batched (the reference recipe, the configured batch size,
+    one worker thread per core: the default as shipped; and the same as one batch on all
     torch threads, as before the workers), shared trunk (the configured pyramid, box
     regions); targets (issue 17) <= 800 ms exact and <= 150 ms shared trunk, with the
     speed-ups between them;
@@ -170,7 +170,10 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
     # a finer pyramid for agreement rather than speed (each box within ~1.4x of its scale)
     fine_sides = tuple(sides) + tuple(2 * sides[-1] * 2 ** i for i in range(2))
     fine = SharedTrunkClassifier(model, shared.categories, best, recipe, fine_sides)
-    exact.batch_size = best
+    # the exact default as shipped: the configured batch size (crops per predict call and per
+    # forward pass; the workers split each call), not the sweep's best on all torch threads
+    shipped = config.classifier.batch_size
+    exact.batch_size = shipped
     side_text = ', '.join(map(str, sides))
     shared_modes = {f'shared trunk (long sides {side_text} px, box regions)': shared,
                     f'shared trunk as first built (whole levels {side_text} px)': first,
@@ -178,8 +181,8 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
                     f'{", ".join(map(str, fine_sides))} px, box regions)': fine}
     modes = {'exact per-crop, as before (squeeze, batch 50)':
              ObjectBooster(today, priors, settings, det, batch_size=50),
-             f'exact batched (recipe {recipe}, batch {best})':
-             ObjectBooster(exact, priors, settings, det, batch_size=best)}
+             f'exact batched (recipe {recipe}, batch {shipped}: the default)':
+             ObjectBooster(exact, priors, settings, det, batch_size=shipped)}
     modes.update({label: ObjectBooster(c, priors, settings, det, batch_size=best)
                   for label, c in shared_modes.items()})
     runs = {label: (lambda b=booster: b.detect(image, place='kitchen'))
