@@ -17,8 +17,10 @@ Figures:
     was (squeeze, batch 50), exact batched (the reference recipe, the configured batch size,
     one worker thread per core: the default as shipped; and the same as one batch on all
     torch threads, as before the workers), shared trunk (the configured pyramid, box
-    regions); targets (issue 17) <= 800 ms exact and <= 150 ms shared trunk, with the
-    speed-ups between them;
+    regions), interleaved for the speed-ups between them; then the exact default and the
+    shared trunk each alone, frame after frame, which carry the targets (issue 17: <= 800 ms
+    exact, <= 150 ms shared trunk; interleaved, six configurations evict each other's weights
+    from the caches);
     and two more shared-trunk settings beside it: the same pyramid as first built (whole
     image per level, nearest level in log scale, plain head) and a finer pyramid (two more
     levels, each doubling the long side) for agreement rather than speed, with the trunk's
@@ -198,8 +200,15 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
             SpreadOverCores.enabled = True
     runs[one_batch] = not_spread
     timed = interleaved(runs, reps)
+    # The interleaved rounds run six configurations whose weights (a second network for the
+    # former mode, the shared trunk's packed heads) are ~1 GB together: each evicts the others'
+    # from the caches, which the ratios share fairly but a node running one mode never sees.
+    # The absolute frame-time targets apply to each mode run alone, frame after frame (the
+    # same rounds, right after; timed by wall and CPU as above).
+    alone = {label: interleaved({label: runs[label]}, reps)[label]
+             for label in (exact_label, list(modes)[2])}
     labels = list(modes)
-    targets = ['', '<= 800', '<= 150', '', '']
+    targets = ['', '', '', '', '']
     for label, target in zip(labels, targets):
         wall, cpu = timed[label]
         note = (f'{n} boxes: proposals + crops + CNN + boost, float32; CPU '
@@ -209,6 +218,11 @@ def _cnn_figures(bench, name, family, weights, scenes, config, priors, reps) -> 
             note += (f'; trunk input {trunk.last_pixels / (image.shape[0] * image.shape[1]):.2f}'
                      f' frames of pixels in {len(trunk.last_regions)} regions')
         bench.add(f'{name} frame: {label}', wall * 1e3, 'ms', target, note=note)
+    for label, target in zip((exact_label, list(modes)[2]), ('<= 800', '<= 150')):
+        wall, cpu = alone[label]
+        bench.add(f'{name} frame, alone: {label}', wall * 1e3, 'ms', target,
+                  note=f'{n} boxes, float32, this mode frame after frame (only its weights in '
+                       f'the caches); CPU {cpu * 1e3:.0f} ms')
     wall, cpu = timed[one_batch]
     bench.add(f'{name} frame: {one_batch}', wall * 1e3, 'ms',
               note=f'{n} boxes, float32; CPU {cpu * 1e3:.0f} ms; the exact default before '
