@@ -160,7 +160,7 @@ def test_many_crops_spread_over_cores_give_the_one_batch_result(family, torchvis
         crop_recipes.prepare_crop = original
     assert torch.get_num_threads() == before
     assert sorted(i for i, _ in spread_calls) == list(range(37))   # each crop once
-    assert len(calls) == 2 * 37
+    assert sorted(i for i, _ in calls[37:]) == list(range(37))     # numbered as given
     # on the worker threads where there are several cores (CI may have one)
     on_workers = {worker for _, worker in spread_calls}
     assert on_workers == ({True} if crop_recipes.available_cores() > 1 else {False})

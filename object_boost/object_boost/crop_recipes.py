@@ -25,13 +25,13 @@ PIL and scikit-image (probabilities within 1e-4).
 from __future__ import annotations
 
 import functools
-import os
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
 
+from semantic_perception.common.cores import available_cores
 from semantic_perception.images import ImageError
 from semantic_perception.network.preprocessing import (
     RECIPES,
@@ -39,6 +39,7 @@ from semantic_perception.network.preprocessing import (
     InputSpec,
     check_rgb,
     for_each_parallel,
+    run_inline_here,
 )
 from semantic_perception.network.threads import local_threads_supported, set_local_threads
 
@@ -66,9 +67,11 @@ def _check_recipe(recipe: str) -> None:
                          f'{", ".join(FAST_RECIPES)})')
 
 
-def recipe_batch(crops: Sequence[np.ndarray], spec: InputSpec, recipe: str) -> torch.Tensor:
+def recipe_batch(crops: Sequence[np.ndarray], spec: InputSpec, recipe: str,
+                 first_index: int = 0) -> torch.Tensor:
     """RGB uint8 crops (h, w, 3), any sizes -> (N, 3, H, W) float32 channels-last network
-    input prepared by ``recipe`` (one of :data:`FAST_RECIPES`) and ``spec``'s values.
+    input prepared by ``recipe`` (one of :data:`FAST_RECIPES`) and ``spec``'s values; errors
+    number the crops from ``first_index`` (where ``crops`` is a slice of a longer list).
 
     Each crop is resized and written into its slot of the batch in one task, the tasks spread
     over the preprocessing threads (Pillow, OpenCV and numpy release the GIL)."""
@@ -77,7 +80,7 @@ def recipe_batch(crops: Sequence[np.ndarray], spec: InputSpec, recipe: str) -> t
         raise ImageError('no crops to prepare')
     writer = BatchWriter(spec, len(crops))
     for_each_parallel(len(crops), lambda i: writer.write(
-        i, prepare_crop(crops[i], spec, recipe, i)))
+        i, prepare_crop(crops[i], spec, recipe, first_index + i)))
     return writer.batch
 
 
@@ -105,12 +108,9 @@ class SpreadOverCores:
     @staticmethod
     @functools.lru_cache(maxsize=1)
     def pool() -> ThreadPoolExecutor:
-        return ThreadPoolExecutor(available_cores(), thread_name_prefix='crops')
-
-
-def available_cores() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else \
-        (os.cpu_count() or 1)
+        # each worker prepares its own share: its preprocessing calls run inline
+        return ThreadPoolExecutor(available_cores(), thread_name_prefix='crops',
+                                  initializer=run_inline_here)
 
 
 def classify_spread(model, crops: Sequence[np.ndarray], recipe: str, batch_size: int
@@ -127,7 +127,7 @@ def classify_spread(model, crops: Sequence[np.ndarray], recipe: str, batch_size:
     workers = min(available_cores(), caller_threads, n // SpreadOverCores.MIN_CROPS)
     if not SpreadOverCores.enabled or workers <= 1 or str(model.device) != 'cpu':
         return np.concatenate([model.forward(recipe_batch(crops[i:i + batch_size], model.spec,
-                                                          recipe))[0].numpy()
+                                                          recipe, i))[0].numpy()
                                for i in range(0, n, batch_size)])
     local = local_threads_supported()
 
@@ -138,14 +138,10 @@ def classify_spread(model, crops: Sequence[np.ndarray], recipe: str, batch_size:
         if not (local and set_local_threads(1)):
             torch.set_num_threads(1)
         first, last = k * n // workers, (k + 1) * n // workers
-        out = []
-        for start in range(first, last, batch_size):
-            stop = min(start + batch_size, last)
-            writer = BatchWriter(model.spec, stop - start)
-            for i in range(start, stop):
-                writer.write(i - start, prepare_crop(crops[i], model.spec, recipe, i))
-            out.append(model.forward(writer.batch)[0].numpy())
-        return np.concatenate(out)
+        return np.concatenate([
+            model.forward(recipe_batch(crops[i:min(i + batch_size, last)], model.spec,
+                                       recipe, i))[0].numpy()
+            for i in range(first, last, batch_size)])
     try:
         return np.concatenate(list(SpreadOverCores.pool().map(share, range(workers))))
     finally:

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from semantic_perception.common.atomic import atomic_write_bytes
+from semantic_perception.common.cores import available_cores
 from semantic_perception.common.labels import CLASS_NAME_PATTERN
 
 FOREST_SUFFIX = '.forest.npz'
@@ -146,13 +147,6 @@ def _flatten_trees(trees: list, feature_dim: int) -> tuple[np.ndarray, ...]:
             np.concatenate(vals).astype(np.float64), np.asarray(roots, dtype=np.int32))
 
 
-def _available_cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not Linux
-        return max(1, os.cpu_count() or 1)
-
-
 def train_forest(name: str, positives: np.ndarray, negatives: np.ndarray,
                  params: ForestParams = ForestParams(), feature_source: str = '',
                  extra_metadata: Mapping[str, Any] | None = None) -> OneVsAllForest:
@@ -186,7 +180,7 @@ def train_forest(name: str, positives: np.ndarray, negatives: np.ndarray,
                                       class_weight='balanced', random_state=seed)
         return tree.fit(x, y)
 
-    threads = params.threads or _available_cores()
+    threads = params.threads or available_cores()
     start = time.perf_counter()
     # sklearn's tree builder releases the GIL: threads parallelise without copying data
     trees = Parallel(n_jobs=threads, prefer='threads')(

@@ -44,7 +44,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import os
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -54,6 +53,7 @@ import cv2
 import numpy as np
 import torch
 
+from semantic_perception.common.cores import available_cores
 from semantic_perception.images import ImageError
 from semantic_perception.perception_config import MODES
 
@@ -393,8 +393,8 @@ class Recipe:
         elif not self.ten_crop and _between_centres(image.shape[0], new[0], top, size[0]) and \
                 _between_centres(image.shape[1], new[1], left, size[1]):
             # the kept window samples only between the outermost pixel centres, where
-            # OpenCV's float bilinear resize is Caffe's (no border blend there): ~10x faster
-            # than the numpy kernel on a 640x480 frame
+            # OpenCV's float bilinear resize is Caffe's (no border blend there), and far
+            # cheaper than the numpy kernel
             resized = cv2.resize(np.asarray(image, dtype=np.float32), (new[1], new[0]),
                                  interpolation=cv2.INTER_LINEAR)
         else:
@@ -548,16 +548,17 @@ PARALLEL_MIN_ITEMS = 8
 _on_pool = threading.local()
 
 
-def _mark_pool_thread() -> None:
+def run_inline_here() -> None:
+    """Mark the calling thread as one whose :func:`for_each_parallel` calls run inline: the
+    preprocessing threads themselves (no nested waiting), and worker threads that already
+    divide the work among the cores (a ``ThreadPoolExecutor`` ``initializer``)."""
     _on_pool.active = True
 
 
 @functools.lru_cache(maxsize=1)
 def _pool() -> ThreadPoolExecutor:
-    workers = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else \
-        (os.cpu_count() or 1)
-    return ThreadPoolExecutor(max(1, workers), thread_name_prefix='preprocess',
-                              initializer=_mark_pool_thread)
+    return ThreadPoolExecutor(available_cores(), thread_name_prefix='preprocess',
+                              initializer=run_inline_here)
 
 
 def for_each_parallel(count: int, task: Callable[[int], None]) -> None:
