@@ -158,15 +158,14 @@ class Conv2dReLU(nn.Conv2d):
         return fused
 
 
-def _softmax32(x: torch.Tensor) -> torch.Tensor:
-    return torch.softmax(x, dim=1, dtype=torch.float32)
-
-
 class Softmax32(nn.Module):
     """Softmax over dim 1 computed and returned in float32 (also for a bfloat16 network)."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return torch.softmax(x, dim=1, dtype=torch.float32)
+
+
+_softmax32 = Softmax32()
 
 
 #: Fully connected layers with at least this many weights count as heavy (fc6, fc7, and fc8
