@@ -158,6 +158,8 @@ PARAMS = (
     Param('rooms_config_file', '', 'rooms.yaml to use ("" = the shipped config/rooms.yaml)',
           read_only=True),
 )
+
+
 class MapperHealth(NodeHealth):
     """The node's :class:`NodeHealth` plus the mapper's refused scan matches on
     ``/diagnostics``, one key per gate: ``match_refused/sequential/<gate>`` and
