@@ -51,5 +51,6 @@ def test_local_count_changes_neither_the_caller_nor_threads_started_meanwhile():
 
 
 def test_bad_counts_change_nothing():
-    assert not set_local_threads(0)
-    assert torch.get_num_threads() >= 1
+    before = torch.get_num_threads()
+    assert not set_local_threads(0) and not set_local_threads(-2)
+    assert torch.get_num_threads() == before
