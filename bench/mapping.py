@@ -289,8 +289,10 @@ def bench_csail(bench: Bench):
     return mapper
 
 
-#: Seeds of the drift added to the logs: one recovered map per seed and case.
+#: Seeds of the drift added to the logs: one recovered map per seed and case (7: the
+#: former single figure, printed on its own as well).
 DRIFT_SEEDS = tuple(range(1, 9))
+assert 7 in DRIFT_SEEDS
 
 
 def bench_drift_recovery(bench: Bench) -> None:
@@ -298,9 +300,9 @@ def bench_drift_recovery(bench: Bench) -> None:
 
     One case's ATE from a single drift draw is chaotic: moving every drifted pose by a few
     nanometres flips some gate decisions and moves ACES case 2 between 0.22 and 0.27 m
-    (docs/mapping.md), with this code and the one before. So the target applies to the mean
-    over :data:`DRIFT_SEEDS`; the max over them and the seed-7 draw (the former single
-    figure) are printed beside it."""
+    (docs/mapping.md; found with throwaway scripts), with this code and the one before. So
+    the target applies to the mean over :data:`DRIFT_SEEDS`; the max over them and the
+    seed-7 draw (the former single figure) are printed beside it."""
     from semantic_nav.mapping.carmen import read_carmen_log
     from semantic_nav.mapping.commands import compare_with_reference
     from semantic_nav.mapping.synthetic import drifted_log
@@ -311,7 +313,7 @@ def bench_drift_recovery(bench: Bench) -> None:
     for name, bias, scale in cases:
         log = read_carmen_log(CARMEN / f'{name}-corrected.log.gz')
         errors, walls, drift = {}, [], []
-        for seed in sorted(set(DRIFT_SEEDS) | {7}):
+        for seed in DRIFT_SEEDS:
             drifted = drifted_log(log, bias, scale, (0.005, 0.002), np.random.default_rng(seed))
             mapper, wall, _ = _map_carmen(log, drifted)
             odometry, error, _ = compare_with_reference(drifted, log,

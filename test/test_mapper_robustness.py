@@ -423,6 +423,7 @@ def test_a_failing_deferred_rerender_is_rolled_back_and_retried(drive, monkeypat
     feed(eager, drive)
     np.testing.assert_allclose(mapper.keyframe_poses(), eager.keyframe_poses(), atol=1e-9)
     assert mapper.snapshot().geometry == eager.snapshot().geometry
+    _same_grid(mapper, _grid(eager))      # the cells too, once the deferred re-render ran
     mapper.save(tmp_path / 'map')
 
 

@@ -776,8 +776,8 @@ class SemanticMapper:
         if len(estimate) > n_old:
             self._rendered = np.vstack([self._rendered, estimate[n_old:]])
         if n_old:
-            # deferred: the old keyframes are re-rendered when the map is next read
-            # (settle()), once for all the optimisations in between
+            # the old keyframes are re-rendered now, or with defer_rerender when the map is
+            # next read (settle()), once for all the optimisations in between
             self._rerender_pending = True
             if not self.defer_rerender:
                 self._settle_now()

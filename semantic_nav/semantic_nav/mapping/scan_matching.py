@@ -299,8 +299,9 @@ def constrained_information(result: MatchResult, sigma, length: float,
 
     A match refused by the degeneracy gate (a corridor: the ICP Hessian's translation block
     has one eigenvalue below ``degeneracy_ratio`` of the other) still pins the heading and
-    the offset across the corridor, usually well: on the ACES building such refused
-    sequential matches had heading errors of 0.0-0.8° where the odometry's were 1.2°.
+    the offset across the corridor, usually well: on the drifted ACES log such refused
+    sequential matches had heading errors of 0.0-0.8° where the odometry's were 1.2° (seen
+    while investigating, with throwaway scripts).
     Keeping only those directions: the strong translation axis of the Hessian with
     ``sigma`` (3,) [m, m, rad] (its value along that axis), the heading with ``sigma[2]``,
     the weak axis with :data:`UNCONSTRAINED_SIGMA` (the odometry decides there, so the

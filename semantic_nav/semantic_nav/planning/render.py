@@ -43,7 +43,6 @@ def render_plans_png(smap: SemanticMap, plans: Sequence[Plan], path: str | os.Pa
     from semantic_nav.rooms.render import opaque_rgba, room_image
 
     if rooms is not None:
-
         image = np.flipud(room_image(smap, rooms))
     else:
         image = np.flipud(smap.label_image())  # row 0 is the origin (bottom)
