@@ -68,6 +68,7 @@ class ReferenceCloud:
         self.tree = cKDTree(self.points) if len(self.points) else None
         self.normals, self.planarity = self._normals()
         self._grids: dict[float, LikelihoodGrid] = {}
+        self._buckets: NeighbourBuckets | None = None
 
     def __len__(self) -> int:
         return len(self.points)
@@ -99,6 +100,43 @@ class ReferenceCloud:
         if resolution not in self._grids:
             self._grids = {resolution: LikelihoodGrid(self.points, resolution, levels)}
         return self._grids[resolution]
+
+    def buckets(self, radius: float) -> NeighbourBuckets:
+        """The points bucketed for nearest-neighbour queries within ``radius`` [m], built
+        once (and again only for a larger radius)."""
+        if self._buckets is None or self._buckets.cell < radius:
+            self._buckets = NeighbourBuckets(self.points, radius)
+        return self._buckets
+
+
+#: Most cells a :class:`NeighbourBuckets` allocates; a sparser, wider reference gets larger
+#: cells (each query then tests more points, the answers stay the same).
+MAX_BUCKET_CELLS = 1_000_000
+
+
+class NeighbourBuckets:
+    """Points (M, 2) sorted into square cells of side ``cell`` >= the query radius, so the
+    nearest point within the radius lies in the query's cell or one of its 8 neighbours.
+
+    The compiled ICP queries these instead of the k-d tree: a query is a few dozen distance
+    tests in a loop that stays in compiled code, where the tree costs a Python call per
+    iteration. The answer is the same point (nearest, ties aside: thinned points are never
+    duplicates).
+    """
+
+    def __init__(self, points: np.ndarray, radius: float):
+        points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        lo = points.min(axis=0) if len(points) else np.zeros(2)
+        span = (points.max(axis=0) - lo) if len(points) else np.zeros(2)
+        cell = max(float(radius), 1e-9)
+        # a wide, sparse reference: coarser cells rather than a huge, empty index
+        cell = max(cell, math.sqrt(float((span[0] + cell) * (span[1] + cell))
+                                   / MAX_BUCKET_CELLS))
+        self.cell = cell
+        self.origin = lo
+        self.shape = (int(span[0] // cell) + 1, int(span[1] // cell) + 1)
+        self.starts, self.order = _bucket(points, lo[0], lo[1], cell, *self.shape)
+        self.points = points
 
 
 @dataclass(frozen=True)
@@ -178,33 +216,125 @@ def _normal_equations(moved, dist, idx, points, normals, planarity, px, py, hube
     return hessian, gradient, count
 
 
+@njit(cache=True, nogil=True, boundscheck=False)
+def _bucket(points, x0, y0, cell, nx, ny):
+    """(starts (nx·ny + 1,), order (M,)): the points of cell k (x index · ny + y index) are
+    ``order[starts[k]:starts[k + 1]]``."""
+    counts = np.zeros(nx * ny + 1, dtype=np.int64)
+    keys = np.empty(points.shape[0], dtype=np.int64)
+    for k in range(points.shape[0]):
+        i = min(int((points[k, 0] - x0) // cell), nx - 1)
+        j = min(int((points[k, 1] - y0) // cell), ny - 1)
+        keys[k] = i * ny + j
+        counts[keys[k] + 1] += 1
+    starts = np.cumsum(counts)
+    order = np.empty(points.shape[0], dtype=np.int64)
+    fill = starts[:-1].copy()
+    for k in range(points.shape[0]):
+        order[fill[keys[k]]] = k
+        fill[keys[k]] += 1
+    return starts, order
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _nearest(moved, points, starts, order, x0, y0, cell, nx, ny, bound, dist, idx):
+    """Nearest reference point of each moved query point (N, 2) within ``bound`` [m]
+    (<= ``cell``; strictly nearer, as the k-d tree's bound): its distance into ``dist``
+    (inf if none) and its index into ``idx`` (M, the k-d tree's "none", if none)."""
+    bound2 = bound * bound
+    for k in range(moved.shape[0]):
+        x, y = moved[k, 0], moved[k, 1]
+        best, found = math.inf, -1
+        fi = (x - x0) // cell
+        fj = (y - y0) // cell
+        if math.isfinite(fi) and math.isfinite(fj) and -2.0 < fi < nx + 1.0 and \
+                -2.0 < fj < ny + 1.0:
+            ci, cj = int(fi), int(fj)
+            for i in range(max(ci - 1, 0), min(ci + 2, nx)):
+                for j in range(max(cj - 1, 0), min(cj + 2, ny)):
+                    c = i * ny + j
+                    for m in range(starts[c], starts[c + 1]):
+                        q = order[m]
+                        dx, dy = x - points[q, 0], y - points[q, 1]
+                        d2 = dx * dx + dy * dy
+                        if d2 < bound2 and d2 < best:
+                            best, found = d2, q
+        dist[k] = math.sqrt(best) if found >= 0 else math.inf
+        idx[k] = found if found >= 0 else points.shape[0]
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _transform_into(points, px, py, theta, out):
+    c, s = math.cos(theta), math.sin(theta)
+    for k in range(points.shape[0]):
+        out[k, 0] = px + c * points[k, 0] - s * points[k, 1]
+        out[k, 1] = py + s * points[k, 0] + c * points[k, 1]
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _icp(query, points, normals, planarity, starts, order, x0, y0, cell, nx, ny, initial,
+         iterations, max_distance, huber, tol_xy, tol_theta):
+    """The ICP loop of :func:`icp`, compiled whole: (pose (3,), Hessian (3, 3))."""
+    pose = initial.copy()
+    hessian = np.zeros((3, 3))
+    n = query.shape[0]
+    moved = np.empty((n, 2))
+    dist = np.empty(n)
+    idx = np.empty(n, dtype=np.int64)
+    damping = 1e-9 * np.eye(3)
+    for _ in range(iterations):
+        _transform_into(query, pose[0], pose[1], pose[2], moved)
+        _nearest(moved, points, starts, order, x0, y0, cell, nx, ny, max_distance, dist, idx)
+        h, gradient, count = _normal_equations(moved, dist, idx, points, normals, planarity,
+                                               pose[0], pose[1], huber)
+        if count < 3:
+            break
+        hessian = h
+        try:
+            # LAPACK's gesv, as numpy's solve: the same bits as the uncompiled loop had
+            step = -np.linalg.solve(hessian + damping, gradient)
+        except Exception:  # an exactly singular system: keep the pose reached
+            break
+        pose += step
+        if abs(step[0]) < tol_xy and abs(step[1]) < tol_xy and abs(step[2]) < tol_theta:
+            break
+    return pose, hessian
+
+
 def icp(query: np.ndarray, reference: ReferenceCloud, initial: np.ndarray, iterations: int,
         max_distance: float, huber: float = 0.05,
         tolerance: tuple[float, float] = (1e-5, 1e-6)) -> tuple[np.ndarray, np.ndarray]:
     """Point-to-line ICP from ``initial``, until a step is below ``tolerance`` ([m], [rad]);
     returns (pose, Hessian (3, 3) of the weighted residuals over (x [m], y [m], θ [rad]) in
-    the reference frame, at the last linearisation)."""
-    pose = np.asarray(initial, dtype=np.float64).copy()
-    hessian = np.zeros((3, 3))
-    for _ in range(iterations):
-        moved = transform(query, pose)
-        dist, idx = reference.tree.query(moved, distance_upper_bound=max_distance)
-        h, gradient, count = _normal_equations(moved, dist, idx, reference.points,
-                                               reference.normals, reference.planarity,
-                                               float(pose[0]), float(pose[1]), huber)
-        if count < 3:
-            break
-        hessian = h
-        try:
-            step = -np.linalg.solve(hessian + 1e-9 * np.eye(3), gradient)
-        except np.linalg.LinAlgError:
-            break
-        pose += step
-        if abs(step[0]) < tolerance[0] and abs(step[1]) < tolerance[0] and \
-                abs(step[2]) < tolerance[1]:
-            break
+    the reference frame, at the last linearisation).
+
+    Correspondences: each moved query point (N, 2) with its nearest reference point within
+    ``max_distance`` [m] (:class:`NeighbourBuckets`); the loop runs compiled, one call per
+    match."""
+    b = reference.buckets(max_distance)
+    pose, hessian = _icp(np.ascontiguousarray(query, dtype=np.float64), b.points,
+                         reference.normals, reference.planarity, b.starts, b.order,
+                         float(b.origin[0]), float(b.origin[1]), b.cell, b.shape[0],
+                         b.shape[1], np.asarray(initial, dtype=np.float64),
+                         int(iterations), float(max_distance), float(huber),
+                         float(tolerance[0]), float(tolerance[1]))
     pose[2] = (pose[2] + math.pi) % (2 * math.pi) - math.pi
     return pose, hessian
+
+
+def nearest_distances(points: np.ndarray, reference: ReferenceCloud, pose,
+                      bound: float) -> np.ndarray:
+    """Distance [m] (N,) from each of ``points`` (N, 2), moved by ``pose``, to its nearest
+    reference point, inf where none lies within ``bound`` [m]."""
+    b = reference.buckets(bound)
+    query = np.ascontiguousarray(points, dtype=np.float64)
+    moved = np.empty_like(query)
+    _transform_into(query, float(pose[0]), float(pose[1]), float(pose[2]), moved)
+    dist = np.empty(len(query))
+    idx = np.empty(len(query), dtype=np.int64)
+    _nearest(moved, b.points, b.starts, b.order, float(b.origin[0]), float(b.origin[1]),
+             b.cell, b.shape[0], b.shape[1], float(bound), dist, idx)
+    return dist
 
 
 @dataclass(frozen=True)
@@ -259,8 +389,7 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
     pose, hessian = icp(query, reference, seed, icp_iterations, icp_max_distance,
                         tolerance=icp_tolerance)
     # only distances within the inlier bound matter (the rest are outliers: inf)
-    dist, _ = reference.tree.query(transform(query, pose),
-                                   distance_upper_bound=gates.inlier_distance * (1 + 1e-9))
+    dist = nearest_distances(query, reference, pose, gates.inlier_distance * (1 + 1e-9))
     inliers = dist <= gates.inlier_distance
     fraction = float(np.mean(inliers))
     rmse = float(np.sqrt(np.mean(dist[inliers] ** 2))) if np.any(inliers) else math.inf
