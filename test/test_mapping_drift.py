@@ -32,7 +32,6 @@ def test_aces_with_added_drift_comes_back_to_the_corrected_poses():
     assert len(mapper.loop_closures) >= 15
     # the gates after the match are counted by name too (the node publishes them)
     stats = mapper.stats
-    assert stats.match_refused['loop/free_space'] == stats.loop_free_space > 0
-    assert stats.match_refused['loop/inconsistent'] == stats.loop_inconsistent
+    assert stats.match_refused['loop/free_space'] > 0
     # the corridors' degenerate sequential matches keep heading and cross-track factors
     assert 0 < stats.sequential_constrained <= stats.match_refused['sequential/degenerate']

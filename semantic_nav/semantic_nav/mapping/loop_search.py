@@ -62,9 +62,9 @@ class LoopHypothesis:
 
 
 class LoopClosureSearch:
-    """See the module docstring. ``stats`` has the counters ``loop_attempts``,
-    ``loop_inconsistent``, ``loop_free_space`` and ``match_refused`` (the mapper's
-    :class:`~semantic_nav.mapping.mapper.MapperStats`)."""
+    """See the module docstring. ``stats`` has the counters ``loop_attempts`` and
+    ``match_refused`` (the mapper's :class:`~semantic_nav.mapping.mapper.MapperStats`, whose
+    ``loop_free_space`` / ``loop_inconsistent`` read ``match_refused``)."""
 
     def __init__(self, config: MappingConfig, stats, log: Callable[[str], None]):
         self.config = config
@@ -157,7 +157,6 @@ class LoopClosureSearch:
         local = transform(reference.points, inv)
         violation, _ = free_space_violation(*beams, local)
         if violation > lc.max_free_space_violation:
-            self.stats.loop_free_space += 1
             self.stats.match_refused['loop/free_space'] += 1
             return None
         matched = compose(poses[anchor], result.pose)
@@ -169,7 +168,6 @@ class LoopClosureSearch:
         information = sigmas_information(lc.sigma)
         chi2 = graph.consistency(other, key, measurement, information)
         if chi2 > lc.max_chi2:
-            self.stats.loop_inconsistent += 1
             self.stats.match_refused['loop/inconsistent'] += 1
             self._log(f'loop closure {other} -> {key} rejected: inconsistent with the graph '
                       f'(χ² {chi2:.1f} > {lc.max_chi2:g})')
