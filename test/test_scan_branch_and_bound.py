@@ -12,7 +12,13 @@ from scipy.ndimage import distance_transform_edt
 from semantic_nav.geometry import Pose2D
 from semantic_nav.mapping import synthetic as syn
 from semantic_nav.mapping.config import load_mapping_config
-from semantic_nav.mapping.correlative import KERNEL_RADIUS, LikelihoodGrid, levels_for, search
+from semantic_nav.mapping.correlative import (
+    KERNEL_RADIUS,
+    LikelihoodGrid,
+    levels_for,
+    search,
+    window_levels,
+)
 from semantic_nav.mapping.scan import beam_lengths, hit_points
 
 CONFIG = load_mapping_config()
@@ -110,3 +116,6 @@ def test_degenerate_inputs_give_a_score_not_an_error():
     with pytest.raises(ValueError, match='method'):
         search(grid, np.zeros((1, 2)), np.zeros(3), (0.5, 0.5, 0.1), 0.1, method='fast')
     assert levels_for(0, 0) == 0 and levels_for(6, 6) == 3 and levels_for(10_000, 1) == 7
+    # what a match builds its grid with is what the search then uses
+    assert window_levels((0.6, 0.3, 0.1), 0.1) == levels_for(6, 3) == 3
+    assert window_levels((-1.0, 0.0, 0.0), 0.1) == 0

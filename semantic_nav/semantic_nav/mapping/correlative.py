@@ -319,6 +319,18 @@ def levels_for(half_x: int, half_y: int) -> int:
     return int(min(MAX_LEVELS, max(0, math.ceil(math.log2(span)) - 1)))
 
 
+def window_offsets(window: tuple[float, ...], resolution: float) -> tuple[int, int]:
+    """(half_x, half_y): the window's ±x, ±y [m] in whole cells of ``resolution`` [m]."""
+    return (max(0, int(round(window[0] / resolution))),
+            max(0, int(round(window[1] / resolution))))
+
+
+def window_levels(window: tuple[float, ...], resolution: float) -> int:
+    """Pooled levels :func:`search` uses for ``window`` (±x [m], ±y [m], ...) at
+    ``resolution`` [m/cell] (what a :class:`LikelihoodGrid` must be built with)."""
+    return levels_for(*window_offsets(window, resolution))
+
+
 def search(grid: LikelihoodGrid, query: np.ndarray, centre: np.ndarray,
            window: tuple[float, float, float], angle_step: float, method: str = 'bnb',
            distinct: tuple[float, int] | None = None, margin: float = 1.0) -> SearchResult:
@@ -337,8 +349,7 @@ def search(grid: LikelihoodGrid, query: np.ndarray, centre: np.ndarray,
     res = grid.resolution
     half_t = max(0, int(round(window[2] / angle_step)))
     thetas = float(centre[2]) + angle_step * np.arange(-half_t, half_t + 1, dtype=np.float64)
-    half_x = max(0, int(round(window[0] / res)))
-    half_y = max(0, int(round(window[1] / res)))
+    half_x, half_y = window_offsets(window, res)
     query = np.asarray(query, dtype=np.float64).reshape(-1, 2)
     n = max(len(query), 1)
     rows, cols = grid.query_cells(query, float(centre[0]), float(centre[1]), thetas)

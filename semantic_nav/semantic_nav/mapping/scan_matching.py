@@ -34,8 +34,8 @@ from scipy.spatial import cKDTree
 from semantic_nav.mapping.correlative import (
     KERNEL_RADIUS,
     LikelihoodGrid,
-    levels_for,
     search,
+    window_levels,
 )
 from semantic_nav.mapping.graph_files import compose
 
@@ -149,8 +149,6 @@ class MatchResult:
     rmse: float = math.inf
     score: float = 0.0
     score_margin: float = 0.0
-    weakest: float = 0.0
-    """Smallest / largest eigenvalue of the ICP translation Hessian."""
     hessian: np.ndarray | None = None
     """(3, 3) ICP Hessian over (x [m], y [m], θ [rad]) in the reference frame (None before
     ICP ran or if it is not finite): which directions the scans constrain."""
@@ -159,6 +157,20 @@ class MatchResult:
     """Short name of the gate that refused it (diagnostics key): ``too_few_points``,
     ``not_finite``, ``out_of_reach``, ``search_area``, ``inlier_fraction``, ``rmse``,
     ``degenerate`` or ``ambiguous``; '' if accepted."""
+
+    @property
+    def weakest(self) -> float:
+        """Smallest / largest eigenvalue of the ICP translation Hessian (0 without one)."""
+        return translation_weakness(self.hessian)
+
+
+def translation_weakness(hessian: np.ndarray | None) -> float:
+    """Smallest / largest eigenvalue of the translation block of an ICP Hessian (3, 3) over
+    (x, y, θ): 0 (degenerate) for none, a non-finite one or a zero block."""
+    if hessian is None or not np.all(np.isfinite(hessian)):
+        return 0.0
+    w = np.linalg.eigvalsh(hessian[:2, :2])
+    return float(w[0] / w[1]) if w[1] > 0 else 0.0
 
 
 #: Largest likelihood grid a search may build (5000 × 5000 cells, ~0.1 GB as float32 before
@@ -376,8 +388,7 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
         return _refused('search_area', guess, f'search area {cells:.3g} cells exceeds '
                         f'{MAX_FIELD_CELLS}')
     # the grid is allocated once with the pooled levels this window needs
-    grid = reference.likelihood_grid(resolution, levels_for(
-        int(round(window[0] / resolution)), int(round(window[1] / resolution))))
+    grid = reference.likelihood_grid(resolution, window_levels(window, resolution))
     found = search(grid, query, guess, window, angle_step,
                    distinct=(DISTINCT_CELLS, DISTINCT_STEPS) if gates.min_score_margin > 0
                    else None, margin=gates.min_score_margin)
@@ -394,11 +405,9 @@ def match(query: np.ndarray, reference: ReferenceCloud, guess: np.ndarray,
     fraction = float(np.mean(inliers))
     rmse = float(np.sqrt(np.mean(dist[inliers] ** 2))) if np.any(inliers) else math.inf
     finite = bool(np.all(np.isfinite(hessian)))
-    w = np.linalg.eigvalsh(hessian[:2, :2]) if finite else np.zeros(2)
-    weakest = float(w[0] / w[1]) if w[1] > 0 else 0.0
+    weakest = translation_weakness(hessian)
     result = {'pose': pose, 'inlier_fraction': fraction, 'rmse': rmse, 'score': score,
-              'score_margin': margin, 'weakest': weakest,
-              'hessian': hessian if finite else None}
+              'score_margin': margin, 'hessian': hessian if finite else None}
     if fraction < gates.min_inlier_fraction:
         return _refused('inlier_fraction', None, f'inlier fraction {fraction:.2f} < '
                         f'{gates.min_inlier_fraction:.2f}', **result)
