@@ -508,7 +508,8 @@ def _describe_rooms(labels: np.ndarray, dist: np.ndarray, resolution: float,
 def find_doors(labels: np.ndarray, resolution: float, origin: tuple[int, int] = (0, 0),
                min_width: float = 0.0) -> tuple[Door, ...]:
     """The cut lines between 4-adjacent rooms of ``labels``: one door per stretch of shared
-    border (pieces less than ``DOOR_JOIN`` cells apart are one stretch: a jagged laser-map
+    border (pieces at most ``DOOR_JOIN`` cells apart in rows and in columns, i.e. with fewer
+    than ``DOOR_JOIN`` cells between them, diagonally too, are one stretch: a jagged laser-map
     border), ids 1, 2, ... in (rooms, first cell) order; two doorways between the same rooms
     are two doors. Stretches shorter than ``min_width`` [m] are not doors (two rooms touching
     at a corner or through a gap in a wall). ``origin``: (row, col) added to the cells
@@ -541,20 +542,25 @@ def find_doors(labels: np.ndarray, resolution: float, origin: tuple[int, int] = 
     return tuple(doors)
 
 
-#: Border pieces of two rooms closer than this many cells are one door.
+#: Border pieces of two rooms are one door if cells of theirs are at most this many cells
+#: apart in rows and in columns (Chebyshev distance; fewer than this many cells between them).
 DOOR_JOIN = 3
 
 
 def _stretches(pts: np.ndarray) -> list[np.ndarray]:
-    """Split (K, 2) cells into groups less than ``DOOR_JOIN`` cells apart (sorted by first
-    cell)."""
+    """Split (K, 2) cells into stretches (sorted by first cell): chains of cells each at most
+    ``DOOR_JOIN`` rows and columns from the next."""
+    # A k×k dilation grows each cell into a k×k square; two squares overlap or touch
+    # (8-connected) exactly when their cells are at most k apart in rows and in columns, so
+    # the kernel size is the joining distance itself.
     lo = pts.min(axis=0) - DOOR_JOIN
     img = np.zeros(tuple(pts.max(axis=0) - lo + 1 + DOOR_JOIN), np.uint8)
     img[pts[:, 0] - lo[0], pts[:, 1] - lo[1]] = 1
     img = cv2.dilate(img, np.ones((DOOR_JOIN, DOOR_JOIN), np.uint8))
     n, lab = cv2.connectedComponents(img, connectivity=8)
     which = lab[pts[:, 0] - lo[0], pts[:, 1] - lo[1]]
-    return [part for part in (pts[which == k] for k in range(1, n)) if len(part)]
+    # no component is empty: the image is the union of the cells' squares
+    return [pts[which == k] for k in range(1, n)]
 
 
 def _door(door_id: int, rooms: tuple[int, int], pts: np.ndarray, resolution: float) -> Door:
