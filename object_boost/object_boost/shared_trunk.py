@@ -239,6 +239,21 @@ def packed_head(head: nn.Module, batch: int, device, dtype) -> nn.Module | None:
     return _Seq(body, head.relu_last)
 
 
+def _region_affine(spec) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(gain, offset)`` (3,) float32 CPU tensors, the trunk input ``pixel * gain - offset``
+    of ``spec`` (a ``semantic_perception.network.InputSpec``) in its channel order: the
+    per-crop :func:`~semantic_perception.network.preprocessing.input_affine`, except that a
+    mean image (3, H, W) is replaced by its per-channel mean (a region is not input-sized)."""
+    from semantic_perception.network.preprocessing import input_affine
+
+    gain, offset = input_affine(spec)
+    if offset.ndim != 1:
+        # averaged before the division by std, as the trunk always did: bit for bit the same
+        # offset (the (H, W, 3) offset image's average can differ in the last bits)
+        offset = (spec.mean.reshape(3, -1).mean(axis=1) / spec.std).astype(np.float32)
+    return torch.from_numpy(gain), torch.from_numpy(offset)
+
+
 @dataclass(frozen=True)
 class Region:
     """One trunk input: image rectangle ``rect`` [px, x0 y0 x1 y1] at ``scale`` (level px
@@ -292,6 +307,7 @@ class SharedTrunk:
         self.shrink_penalty = float(shrink_penalty)
         self.head = (packed_head(self.split.head, self.batch_size, model.device, model.dtype)
                      if pack_head else None) or self.split.head
+        self._gain, self._offset = _region_affine(model.spec)
         #: What the last :meth:`predict_boxes` computed: trunk inputs and their pixels.
         self.last_regions: list[Region] = []
         self.last_pixels = 0
@@ -353,9 +369,8 @@ class SharedTrunk:
                               else cv2.INTER_LINEAR)
         if spec.channel_order == 'BGR':
             part = part[..., ::-1]
-        mean = spec.mean if spec.mean.ndim == 1 else spec.mean.reshape(3, -1).mean(axis=1)
         x = torch.from_numpy(np.ascontiguousarray(part)).to(torch.float32)
-        x.mul_(torch.from_numpy(spec.scale / spec.std)).sub_(torch.from_numpy(mean / spec.std))
+        x.mul_(self._gain).sub_(self._offset)
         x = x.permute(2, 0, 1)[None]
         if h < self.MIN_INPUT or w < self.MIN_INPUT:
             x = F.pad(x, (0, max(0, self.MIN_INPUT - w), 0, max(0, self.MIN_INPUT - h)))
