@@ -6,8 +6,9 @@ recipe:
 
 * ``torchvision`` (``alexnet-owt``): the crop's shorter side resized to 256 with PIL's
   bilinear filter (antialiased when shrinking), the longer side ``int(256 * long / short)``,
-  then the central 224 x 224 (offsets rounded). This is the perception package's own
-  recipe (``RECIPES['torchvision']``, Pillow itself), used as it is.
+  then the central 224 x 224 (offsets rounded): the perception package's recipe
+  (``RECIPES['torchvision']``), with Pillow's resize computed only inside the kept window
+  (:mod:`object_boost.pil_window`: Pillow's pixels, tested against Pillow).
 * ``caffe`` (``bvlc_reference_caffenet``): the crop squashed to 256 x 256 bilinearly as
   ``caffe.io.resize_image`` does (float values kept, no antialiasing), then the central
   227 x 227 (offset 14): the perception package's recipe (``RECIPES['caffe']``), which
@@ -31,6 +32,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import torch
 
+from object_boost.pil_window import resize_pil_window
 from semantic_perception.common.cores import available_cores
 from semantic_perception.images import ImageError
 from semantic_perception.network.preprocessing import (
@@ -58,7 +60,10 @@ def prepare_crop(crop: np.ndarray, spec: InputSpec, recipe: str, index: int = 0
     ``torchvision``, float32 0-255 for ``caffe``), before the value convention."""
     if recipe == 'caffe':
         return caffe_crop(crop, spec.size)
-    return RECIPES['torchvision'].crops(check_rgb(crop, index), spec.size)[0]
+    crop = check_rgb(crop, index)
+    new, top, left = RECIPES['torchvision'].window(crop.shape[0], crop.shape[1], spec.size)
+    # Pillow's resize, only of the kept window (the same pixels: pil_window)
+    return resize_pil_window(crop, new, top, left, spec.size)
 
 
 def _check_recipe(recipe: str) -> None:

@@ -64,13 +64,29 @@ def _proposals() -> None:
         image[r:r + 24, c:c + 40] = rng.integers(0, 255, 3, dtype=np.uint8)
     image = np.clip(image + rng.normal(0, 8, image.shape), 0, 255).astype(np.uint8)
     propose(image)
+    _crop_recipes(image)
+
+
+def _crop_recipes(image) -> None:
+    """The torchvision crop recipe's compiled resize, both of Pillow's pass orders, on
+    writable and read-only crops (numba compiles each kind of array once)."""
+    from object_boost.crop_recipes import prepare_crop
+    from semantic_perception.network.preprocessing import InputSpec
+
+    spec = InputSpec(size=(224, 224), channel_order='RGB', scale=1 / 255.0,
+                     mean=(0.485, 0.456, 0.406), std=(0.229, 0.224, 0.225),
+                     reference='torchvision')
+    frozen = image.copy()
+    frozen.setflags(write=False)
+    for crop in (image, image[:90, :20], image[:20, :90], frozen):
+        prepare_crop(crop, spec, 'torchvision')
 
 
 STEPS: dict[str, Callable[..., None]] = {
     'replay of a short demo drive (mapping, loop closure, rendering, plans, laser odometry)':
         _replay_demo,
     'planner queries (pose and label goals)': lambda work, log: _plans(),
-    'object proposals': lambda work, log: _proposals(),
+    'object proposals and crop recipes': lambda work, log: _proposals(),
 }
 
 

@@ -181,7 +181,7 @@ _PIL_BITS = 22
 
 
 @functools.lru_cache(maxsize=64)
-def _pil_taps(in_size: int, out_size: int) -> tuple[np.ndarray, np.ndarray]:
+def pil_taps(in_size: int, out_size: int) -> tuple[np.ndarray, np.ndarray]:
     """PIL's bilinear resampling taps for one axis: ``index`` and integer ``weight`` (out, k).
 
     The same double-precision steps as Pillow's ``precompute_coeffs`` and
@@ -216,7 +216,7 @@ def _pil_taps(in_size: int, out_size: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _pil_pass(image: np.ndarray, size: int, axis: int) -> np.ndarray:
-    index, weight = _pil_taps(image.shape[axis], size)
+    index, weight = pil_taps(image.shape[axis], size)
     acc = np.full(image.shape[:axis] + (size,) + image.shape[axis + 1:],
                   1 << (_PIL_BITS - 1), np.int32)
     shape = [1] * image.ndim
@@ -243,16 +243,21 @@ def resize_pil_bilinear(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return np.asarray(pil.resize((size[1], size[0]), _PILImage.BILINEAR))
 
 
+def pil_vertical_first(in_h: int, in_w: int, h: int, w: int) -> bool:
+    """Whether Pillow resizes (in_h, in_w) -> (h, w) vertically first. Current Pillow (13
+    here) runs the vertical pass first when the height loses more than twice as many rows as
+    the width loses columns; older releases always ran the horizontal pass first (the two
+    orders differ by at most 1 in a few pixels: each pass rounds to 8 bits)."""
+    return (in_h - h) > 0 and (in_h - h) > (in_w - w) * 2
+
+
 def resize_pil_bilinear_numpy(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """(H, W, C) uint8 -> (h, w, C) uint8, Pillow's bilinear resampling in numpy: a triangle
     filter whose support grows with the shrink factor (so it averages, antialiased), 22-bit
     fixed-point weights, one pass per axis with its result rounded to 8 bits."""
     h, w = size
     in_h, in_w = image.shape[:2]
-    # Current Pillow (13 here) runs the vertical pass first when the height loses more than
-    # twice as many rows as the width loses columns; older releases always ran the
-    # horizontal pass first (the two orders differ by at most 1 in a few pixels)
-    if (in_h - h) > 0 and (in_h - h) > (in_w - w) * 2:
+    if pil_vertical_first(in_h, in_w, h, w):
         order = ((h, 0), (w, 1))
     else:
         order = ((w, 1), (h, 0))
@@ -382,12 +387,18 @@ class Recipe:
             return side, max(crop[1], int(side * width / height))
         return max(crop[0], int(side * height / width)), side
 
+    def window(self, height: int, width: int, crop: tuple[int, int]
+               ) -> tuple[tuple[int, int], int, int]:
+        """((h, w) the image is resized to, top, left of the central ``crop`` in it) for an
+        image of ``height`` × ``width``."""
+        new = self.resized_size(height, width, crop)
+        return (new, center_crop_offset(new[0], crop[0], self.crop_rounding),
+                center_crop_offset(new[1], crop[1], self.crop_rounding))
+
     def crops(self, image: np.ndarray, size: tuple[int, int]) -> list[np.ndarray]:
         """The (h, w, 3) crops of one (H, W, 3) uint8 RGB image for an input of ``size``
         (h, w): uint8 for the PIL kernel, float32 in 0-255 units for Caffe's."""
-        new = self.resized_size(image.shape[0], image.shape[1], size)
-        top = center_crop_offset(new[0], size[0], self.crop_rounding)
-        left = center_crop_offset(new[1], size[1], self.crop_rounding)
+        new, top, left = self.window(image.shape[0], image.shape[1], size)
         if self.kernel == 'pil_bilinear':
             resized = resize_pil_bilinear(image, new)
         elif not self.ten_crop and _between_centres(image.shape[0], new[0], top, size[0]) and \
