@@ -45,12 +45,30 @@ def thin_points(points: np.ndarray, spacing: float) -> np.ndarray:
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     if spacing <= 0 or len(points) == 0:
         return points
-    cells = np.floor(points / spacing).astype(np.int64)
-    cells -= cells.min(axis=0)
-    # one int64 key per cell: np.unique on it is much faster than on rows (axis=0)
-    keys = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
-    _, first = np.unique(keys, return_index=True)
-    return points[np.sort(first)]
+    return points[_first_per_cell(np.ascontiguousarray(points), float(spacing))]
+
+
+@njit(cache=True, nogil=True)
+def _first_per_cell(points, spacing):
+    """Indices (ascending) of the first point in each ``spacing`` cell of points (N, 2)."""
+    n = points.shape[0]
+    ci = np.empty(n, np.int64)
+    cj = np.empty(n, np.int64)
+    for k in range(n):
+        ci[k] = np.int64(math.floor(points[k, 0] / spacing))
+        cj[k] = np.int64(math.floor(points[k, 1] / spacing))
+    ci -= ci.min()
+    cj -= cj.min()
+    # one int64 key per cell; a stable sort keeps each cell's first point first
+    keys = ci * (cj.max() + 1) + cj
+    order = np.argsort(keys, kind='mergesort')
+    first = np.empty(n, np.int64)
+    m = 0
+    for k in range(n):
+        if k == 0 or keys[order[k]] != keys[order[k - 1]]:
+            first[m] = order[k]
+            m += 1
+    return np.sort(first[:m])
 
 
 def transform(points: np.ndarray, pose) -> np.ndarray:
@@ -69,6 +87,9 @@ class ReferenceCloud:
         self.normals, self.planarity = self._normals()
         self._grids: dict[float, LikelihoodGrid] = {}
         self._buckets: NeighbourBuckets | None = None
+        # bounding box (2,), (2,) [m]: every match against this cloud asks for it
+        self.lo = self.points.min(axis=0) if len(self.points) else np.zeros(2)
+        self.hi = self.points.max(axis=0) if len(self.points) else np.zeros(2)
 
     def __len__(self) -> int:
         return len(self.points)
@@ -187,15 +208,14 @@ def _out_of_reach(query: np.ndarray, reference: ReferenceCloud, centre: np.ndarr
     """True if no query point can come within ``margin`` of the reference anywhere in the
     window (a guess far from the reference: no search can succeed, so none is built)."""
     reach = float(np.max(np.hypot(query[:, 0], query[:, 1]))) if len(query) else 0.0
-    lo = reference.points.min(axis=0)
-    hi = reference.points.max(axis=0)
+    lo, hi = reference.lo, reference.hi
     gap_x = max(lo[0] - (centre[0] + window[0] + reach), (centre[0] - window[0] - reach) - hi[0])
     gap_y = max(lo[1] - (centre[1] + window[1] + reach), (centre[1] - window[1] - reach) - hi[1])
     return max(gap_x, gap_y) > margin
 
 
 def _grid_cells(reference: ReferenceCloud, resolution: float) -> float:
-    span = reference.points.max(axis=0) - reference.points.min(axis=0)
+    span = reference.hi - reference.lo
     pad = 2 * (KERNEL_RADIUS + 2)
     return (span[0] / resolution + pad) * (span[1] / resolution + pad)
 
