@@ -69,3 +69,20 @@ def test_the_compiled_taps_are_the_transcriptions(sizes):
         np.testing.assert_array_equal(index[o, :count[o]], first[o] + np.arange(count[o]))
         np.testing.assert_array_equal(got[o, :count[o]], weight[o, :count[o]])
         assert not weight[o, count[o]:].any()
+
+
+def test_pillows_own_box_resize_is_not_the_windowed_resize():
+    """Why pil_window exists: Pillow's resize(box=...) of the same window differs (by 1 in
+    some pixels) from the whole-image resize cropped, on some of these recipe crops."""
+    rng = np.random.default_rng(3)
+    recipe = RECIPES['torchvision']
+    differ = 0
+    for shape in SHAPES:
+        image = rng.integers(0, 256, (*shape, 3), dtype=np.uint8)
+        new, top, left = recipe.window(shape[0], shape[1], (224, 224))
+        sy, sx = shape[0] / new[0], shape[1] / new[1]
+        boxed = np.asarray(Image.fromarray(image).resize(
+            (224, 224), Image.BILINEAR,
+            box=(left * sx, top * sy, (left + 224) * sx, (top + 224) * sy)))
+        differ += not np.array_equal(boxed, _pillow(image, new)[top:top + 224, left:left + 224])
+    assert differ > 0

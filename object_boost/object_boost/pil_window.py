@@ -11,8 +11,7 @@ Every kept pixel is therefore the pixel Pillow gives, not an approximation of it
 
 Why not Pillow's own ``resize(box=...)``: it places the taps from the box's float
 coordinates, whose rounding differs from the whole image's in the last bits, and decides its
-pass order from the box; 70 of 100 bench crops then differed from the whole-image resize by 1
-in some pixels (a throwaway check while writing this).
+pass order from the box, so its pixels can differ from the whole-image resize by 1.
 """
 
 from __future__ import annotations
