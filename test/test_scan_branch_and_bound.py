@@ -116,6 +116,6 @@ def test_degenerate_inputs_give_a_score_not_an_error():
     with pytest.raises(ValueError, match='method'):
         search(grid, np.zeros((1, 2)), np.zeros(3), (0.5, 0.5, 0.1), 0.1, method='fast')
     assert levels_for(0, 0) == 0 and levels_for(6, 6) == 3 and levels_for(10_000, 1) == 7
-    # what a match builds its grid with is what the search then uses
+    # window_levels: levels_for of the window's offsets in cells (negative windows: none)
     assert window_levels((0.6, 0.3, 0.1), 0.1) == levels_for(6, 3) == 3
     assert window_levels((-1.0, 0.0, 0.0), 0.1) == 0

@@ -129,23 +129,3 @@ def test_compiled_icp_matches_the_literal_loop(seed):
         np.testing.assert_allclose(hessian, want_hessian, rtol=1e-9)
     np.testing.assert_allclose(pose, truth, atol=0.02)
 
-
-def _thin_numpy(points, spacing):
-    """The former numpy form: np.unique's first index per cell key."""
-    cells = np.floor(points / spacing).astype(np.int64)
-    cells -= cells.min(axis=0)
-    keys = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
-    _, first = np.unique(keys, return_index=True)
-    return points[np.sort(first)]
-
-
-@pytest.mark.parametrize('seed', range(10))
-def test_thinning_keeps_the_first_point_of_each_cell(seed):
-    rng = np.random.default_rng(seed)
-    points = np.concatenate([_cloud(rng, 800, 10.0), rng.uniform(-50, 50, size=(100, 2))])
-    points = np.concatenate([points, points[:50]])          # exact duplicates too
-    for spacing in (0.01, 0.05, 0.3):
-        np.testing.assert_array_equal(sm.thin_points(points, spacing),
-                                      _thin_numpy(points, spacing))
-    assert sm.thin_points(points[:1], 0.05).shape == (1, 2)
-    assert sm.thin_points(np.zeros((0, 2)), 0.05).shape == (0, 2)

@@ -140,16 +140,14 @@ def recipe_maps(crops: np.ndarray, recipe: str, size: tuple[int, int]) -> np.nda
     float64 ``a_x, b_x, a_y, b_y``: input pixel (u, v) (index coordinates) has its centre at
     image pixel ``(a_x u + b_x, a_y v + b_y)``; 1 / a is the crop's scale on the way in.
     """
-    from semantic_perception.network.preprocessing import RECIPES, center_crop_offset
+    from semantic_perception.network.preprocessing import RECIPES
 
     out = np.empty((len(crops), 4), dtype=np.float64)
     spec = RECIPES.get(recipe)
     for i, (x0, y0, x1, y1) in enumerate(np.asarray(crops, dtype=np.float64)):
         w, h = x1 - x0, y1 - y0
         if spec is not None and not spec.ten_crop:
-            new_h, new_w = spec.resized_size(int(h), int(w), size)
-            top = center_crop_offset(new_h, size[0], spec.crop_rounding)
-            left = center_crop_offset(new_w, size[1], spec.crop_rounding)
+            (new_h, new_w), top, left = spec.window(int(h), int(w), size)
         else:
             new_h, new_w, top, left = size[0], size[1], 0, 0
         # resize of w px to new_w px: output pixel j is centred on input (j + 0.5) w / new_w - 0.5

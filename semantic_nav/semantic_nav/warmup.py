@@ -70,15 +70,16 @@ def _proposals() -> None:
 def _crop_recipes(image) -> None:
     """The torchvision crop recipe's compiled resize, both of Pillow's pass orders, on
     writable and read-only crops (numba compiles each kind of array once)."""
+    import numpy as np
+
     from object_boost.crop_recipes import prepare_crop
     from semantic_perception.network.preprocessing import InputSpec
 
-    spec = InputSpec(size=(224, 224), channel_order='RGB', scale=1 / 255.0,
-                     mean=(0.485, 0.456, 0.406), std=(0.229, 0.224, 0.225),
-                     reference='torchvision')
+    spec = InputSpec.torchvision(reference='torchvision')
     frozen = image.copy()
     frozen.setflags(write=False)
-    for crop in (image, image[:90, :20], image[:20, :90], frozen):
+    tall = np.zeros((900, 300, 3), np.uint8)      # shrinks more in height: vertical pass first
+    for crop in (image, image[:90, :20], image[:20, :90], frozen, tall):
         prepare_crop(crop, spec, 'torchvision')
 
 

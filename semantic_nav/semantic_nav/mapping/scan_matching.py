@@ -45,30 +45,12 @@ def thin_points(points: np.ndarray, spacing: float) -> np.ndarray:
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     if spacing <= 0 or len(points) == 0:
         return points
-    return points[_first_per_cell(np.ascontiguousarray(points), float(spacing))]
-
-
-@njit(cache=True, nogil=True)
-def _first_per_cell(points, spacing):
-    """Indices (ascending) of the first point in each ``spacing`` cell of points (N, 2)."""
-    n = points.shape[0]
-    ci = np.empty(n, np.int64)
-    cj = np.empty(n, np.int64)
-    for k in range(n):
-        ci[k] = np.int64(math.floor(points[k, 0] / spacing))
-        cj[k] = np.int64(math.floor(points[k, 1] / spacing))
-    ci -= ci.min()
-    cj -= cj.min()
-    # one int64 key per cell; a stable sort keeps each cell's first point first
-    keys = ci * (cj.max() + 1) + cj
-    order = np.argsort(keys, kind='mergesort')
-    first = np.empty(n, np.int64)
-    m = 0
-    for k in range(n):
-        if k == 0 or keys[order[k]] != keys[order[k - 1]]:
-            first[m] = order[k]
-            m += 1
-    return np.sort(first[:m])
+    cells = np.floor(points / spacing).astype(np.int64)
+    cells -= cells.min(axis=0)
+    # one int64 key per cell: np.unique on it is much faster than on rows (axis=0)
+    keys = cells[:, 0] * (int(cells[:, 1].max()) + 1) + cells[:, 1]
+    _, first = np.unique(keys, return_index=True)
+    return points[np.sort(first)]
 
 
 def transform(points: np.ndarray, pose) -> np.ndarray:
@@ -178,11 +160,6 @@ class MatchResult:
     """Short name of the gate that refused it (diagnostics key): ``too_few_points``,
     ``not_finite``, ``out_of_reach``, ``search_area``, ``inlier_fraction``, ``rmse``,
     ``degenerate`` or ``ambiguous``; '' if accepted."""
-
-    @property
-    def weakest(self) -> float:
-        """Smallest / largest eigenvalue of the ICP translation Hessian (0 without one)."""
-        return translation_weakness(self.hessian)
 
 
 def translation_weakness(hessian: np.ndarray | None) -> float:
