@@ -42,3 +42,37 @@ def test_malformed_files(tmp_path):
     (tmp_path / 'places.csv').write_text('stamp_ns,label\nabc,a\n')
     with pytest.raises(GroundTruthError, match='bad stamp'):
         load_ground_truth(tmp_path)
+
+
+def test_optional_environment_and_blank_lines(tmp_path):
+    (tmp_path / 'places.csv').write_text('label,stamp_ns\n\na,20\nb,10\n')
+    truth = load_ground_truth(tmp_path)
+    assert truth.stamps_ns.tolist() == [10, 20] and truth.environments == ('b', 'a')
+    (tmp_path / 'places.csv').write_text('stamp_ns,label,environment\n10,a,\n20,b,E\n30,c\n')
+    assert load_ground_truth(tmp_path).environments == ('a', 'E', 'c')  # empty or short: label
+
+
+@pytest.mark.parametrize('name, text, problem', [
+    ('places.csv', 'stamp_ns,label\n10\n', 'line 2 has 1 fields'),
+    ('places.csv', b'stamp_ns,label\n10,\xff\xfe\n', 'not a UTF-8 CSV'),
+    ('places.csv', 'stamp_ns,label\n99999999999999999999,a\n', 'bad stamp'),
+    ('places.csv', '', 'expected columns'),
+    ('poses.csv', 'stamp_ns,x,y,theta\n10,1.0,oops,0\n', 'poses.csv: bad y'),
+    ('poses.csv', 'stamp_ns,x,y,theta\n10,1.0,2.0\n', 'poses.csv: line 2 has 3 fields'),
+])
+def test_bad_rows_name_the_file_and_problem(tmp_path, name, text, problem):
+    (tmp_path / 'places.csv').write_text('stamp_ns,label\n10,a\n')
+    data = text if isinstance(text, bytes) else text.encode()
+    (tmp_path / name).write_bytes(data)
+    with pytest.raises(GroundTruthError, match=problem):
+        load_ground_truth(tmp_path)
+
+
+def test_poses_read_as_numbers(tmp_path):
+    (tmp_path / 'places.csv').write_text('stamp_ns,label\n10,a\n')
+    (tmp_path / 'poses.csv').write_text('theta,stamp_ns,x,y\n0.5,10,1.25,-2\n')
+    truth = load_ground_truth(tmp_path)
+    assert truth.pose_stamps_ns.tolist() == [10]
+    assert truth.poses.tolist() == [[1.25, -2.0, 0.5]]
+    (tmp_path / 'poses.csv').write_text('stamp_ns,x,y,theta\n')
+    assert load_ground_truth(tmp_path).poses.shape == (0, 3)

@@ -115,36 +115,64 @@ def write_floor_plan(directory: str | os.PathLike, truth: FloorPlanTruth) -> Non
                       f'start_pose: [{float(p.x)!r}, {float(p.y)!r}, {float(p.theta)!r}]\n')
 
 
-def _read_csv(path: Path, columns: list[str]) -> list[dict[str, str]]:
+def _read_columns(path: Path, required: list[str], optional: tuple[str, ...] = ()
+                  ) -> dict[str, list[str]]:
+    """The ``required`` and present ``optional`` columns of a CSV file with a header row, as
+    one list of strings per column (blank lines skipped; a field a short row lacks reads as
+    ''). Columns rather than a dict per row: an hour's ``poses.csv`` has some 36,000 rows,
+    and a dict per row took tens of MB for as long as the replay's outputs ran.
+    GroundTruthError names the file (and line) of anything unreadable."""
     try:
-        text = path.read_text(encoding='utf-8')
+        with open(path, encoding='utf-8', newline='') as handle:
+            reader = csv.reader(handle)
+            header = next(reader, None)
+            if header is None or any(c not in header for c in required):
+                raise GroundTruthError(f'{path}: expected columns {required}, got {header}')
+            names = [*required, *(c for c in optional if c in header)]
+            index = [header.index(c) for c in names]
+            columns = {c: [] for c in names}
+            targets = list(zip(index, columns.values()))
+            last_required = max(index[:len(required)])
+            for row in reader:
+                if not row:
+                    continue
+                if len(row) <= last_required:
+                    raise GroundTruthError(f'{path}: line {reader.line_num} has {len(row)} '
+                                           f'fields, the header {len(header)}')
+                for i, column in targets:
+                    column.append(row[i] if i < len(row) else '')
     except OSError as exc:
         raise GroundTruthError(f'{path}: cannot read: {exc.strerror or exc}') from exc
-    reader = csv.DictReader(io.StringIO(text))
-    if reader.fieldnames is None or any(c not in reader.fieldnames for c in columns):
-        raise GroundTruthError(f'{path}: expected columns {columns}, got {reader.fieldnames}')
-    return list(reader)
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise GroundTruthError(f'{path}: not a UTF-8 CSV file: {exc}') from exc
+    return columns
+
+
+def _numbers(path: Path, column: str, values: list[str], dtype) -> np.ndarray:
+    try:
+        return np.array(values, dtype=dtype)
+    except (ValueError, OverflowError) as exc:
+        raise GroundTruthError(f'{path}: bad {column}: {exc}') from exc
 
 
 def load_ground_truth(directory: str | os.PathLike) -> GroundTruth:
     """Read a ground-truth directory (see module docstring); GroundTruthError if malformed."""
     directory = Path(directory)
-    rows = _read_csv(directory / 'places.csv', ['stamp_ns', 'label'])
-    try:
-        stamps = np.array([int(r['stamp_ns']) for r in rows], dtype=np.int64)
-    except ValueError as exc:
-        raise GroundTruthError(f'{directory / "places.csv"}: bad stamp: {exc}') from exc
+    places = directory / 'places.csv'
+    cols = _read_columns(places, ['stamp_ns', 'label'], ('environment',))
+    stamps = _numbers(places, 'stamp', cols['stamp_ns'], np.int64)
     order = np.argsort(stamps, kind='stable')
-    labels = tuple(rows[i]['label'] for i in order)
-    envs = tuple((rows[i].get('environment') or rows[i]['label']) for i in order)
+    label_col = cols['label']
+    env_col = cols.get('environment', label_col)
+    labels = tuple(label_col[i] for i in order)
+    envs = tuple(env_col[i] or label_col[i] for i in order)
     pose_stamps = poses = None
     if (directory / 'poses.csv').is_file():
-        prow = _read_csv(directory / 'poses.csv', ['stamp_ns', 'x', 'y', 'theta'])
-        try:
-            pose_stamps = np.array([int(r['stamp_ns']) for r in prow], dtype=np.int64)
-            poses = np.array([[float(r['x']), float(r['y']), float(r['theta'])] for r in prow])
-        except ValueError as exc:
-            raise GroundTruthError(f'{directory / "poses.csv"}: {exc}') from exc
+        path = directory / 'poses.csv'
+        pcols = _read_columns(path, ['stamp_ns', 'x', 'y', 'theta'])
+        pose_stamps = _numbers(path, 'stamp', pcols.pop('stamp_ns'), np.int64)
+        poses = np.stack([_numbers(path, c, pcols.pop(c), np.float64)
+                          for c in ('x', 'y', 'theta')], axis=1).reshape(-1, 3)
     floor = None
     if (directory / 'floor_plan.yaml').is_file():
         floor = _load_floor_plan(directory / 'floor_plan.yaml')

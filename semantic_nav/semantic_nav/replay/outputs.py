@@ -33,8 +33,9 @@ def write_outputs(result: ReplayResult, config: ReplayConfig, directory: Path) -
     for key, path in saved.__dict__.items():
         result.files[key] = Path(path).name
     _rooms(result, config, smap, directory)
-    evaluate(result, smap, config)
-    _room_accuracy(result, config, smap)
+    truth = evaluate(result, smap, config)
+    _room_accuracy(result, smap, truth.floor_plan if truth is not None else None)
+    del truth  # an hour's ground truth is tens of thousands of rows: not kept for the plots
     _plans(result, config, smap, directory)
     if result.frames:
         _timeline(result, directory)
@@ -111,20 +112,11 @@ def _rooms(result: ReplayResult, config: ReplayConfig, smap, directory: Path) ->
         result.files[key] = path.name
 
 
-def _room_accuracy(result: ReplayResult, config: ReplayConfig, smap) -> None:
-    from semantic_nav.ground_truth import GroundTruthError, load_ground_truth
-    from semantic_nav.replay.result import ground_truth_dir
+def _room_accuracy(result: ReplayResult, smap, floor_plan) -> None:
     from semantic_nav.rooms.evaluation import room_accuracy
 
-    truth_dir = ground_truth_dir(result.bag, config.ground_truth, config)
-    if result.rooms is None or result.area is None or truth_dir is None:
-        return
-    try:
-        truth = load_ground_truth(truth_dir)
-    except GroundTruthError:
-        return  # said by evaluate()
-    if truth.floor_plan is not None:
-        result.room_accuracy = room_accuracy(result.rooms, smap, truth.floor_plan)
+    if result.rooms is not None and result.area is not None and floor_plan is not None:
+        result.room_accuracy = room_accuracy(result.rooms, smap, floor_plan)
 
 
 # -- figures ---------------------------------------------------------------------------------

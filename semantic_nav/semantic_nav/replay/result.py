@@ -88,18 +88,20 @@ def plan_times(result: ReplayResult, times: tuple[str, ...], zone) -> list[dt.da
     return out
 
 
-def evaluate(result: ReplayResult, smap, config: ReplayConfig) -> None:
-    """Attach ground truth (when present) and compute the accuracy tables."""
+def evaluate(result: ReplayResult, smap, config: ReplayConfig):
+    """Attach ground truth (when present) and compute the accuracy tables; the
+    :class:`~semantic_nav.ground_truth.GroundTruth` read (None without one), so that later
+    outputs use it without reading it again."""
     from semantic_nav.ground_truth import GroundTruthError, load_ground_truth
 
     truth_dir = ground_truth_dir(result.bag, config.ground_truth, config)
     if truth_dir is None:
-        return
+        return None
     try:
         truth = load_ground_truth(truth_dir)
     except GroundTruthError as exc:
         result.notes.append(f'ground truth not used: {exc}')
-        return
+        return None
     unknown = sorted(set(truth.labels) - set(result.labels.names))
     if unknown:
         result.notes.append(f'ground truth names classes the label set lacks: {unknown}')
@@ -108,6 +110,7 @@ def evaluate(result: ReplayResult, smap, config: ReplayConfig) -> None:
         result.accuracy = accuracy_table(result.frames)
     if truth.floor_plan is not None:
         result.area = map_area_accuracy(smap, truth.floor_plan)
+    return truth
 
 
 def first_pose(mapper) -> Pose2D | None:

@@ -25,11 +25,33 @@ _TINTS = np.array([(222, 222, 222), (204, 222, 240), (240, 222, 204), (214, 238,
                    (236, 214, 236), (238, 238, 200), (206, 232, 232)], np.uint8)
 
 
-def opaque_rgba(rgb: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 -> (H, W, 4) uint8 with alpha 255, for ``imshow``: matplotlib
-    resamples a uint8 RGBA image as it is, but first widens an RGB one to float64 RGBA (32
-    bytes a pixel, twice over: about 70 MB transient for a 60-minute replay's map)."""
-    return np.concatenate([rgb, np.full((*rgb.shape[:2], 1), 255, np.uint8)], axis=2)
+def show_rgb(ax, rgb: np.ndarray, **kwargs) -> None:
+    """Draw an (H, W, 3) uint8 RGB image on matplotlib axes ``ax`` with nearest-neighbour
+    sampling, as palette indices (``kwargs`` go to ``imshow``, e.g. ``extent``).
+
+    Why not ``imshow(rgb)``: matplotlib resamples an RGB(A) image in float32 RGBA at the
+    output resolution (16 bytes a screen pixel, in several temporaries), the largest transient
+    memory of a replay's outputs. A map picture has
+    a few dozen colours, so the image goes in as one uint8 (or uint16) index per cell through
+    a :class:`~matplotlib.colors.ListedColormap` of exactly those colours with ``NoNorm``, and
+    matplotlib resamples the indices instead. Nearest sampling of an index picks the same
+    cell as nearest sampling of its colour, so the PNG is the same, pixel for pixel, for about
+    half the traced memory (test_rooms_render)."""
+    from matplotlib.colors import ListedColormap, NoNorm
+
+    rgb = np.asarray(rgb, np.uint8)
+    packed = (rgb[..., 0].astype(np.uint32) << 16) | (rgb[..., 1].astype(np.uint32) << 8) \
+        | rgb[..., 2]
+    colours, index = np.unique(packed, return_inverse=True)
+    if len(colours) > 65536:  # a photograph, not a map: the plain RGBA path
+        ax.imshow(np.concatenate([rgb, np.full((*rgb.shape[:2], 1), 255, np.uint8)], axis=2),
+                  interpolation='nearest', **kwargs)
+        return
+    palette = np.stack([(colours >> 16) & 255, (colours >> 8) & 255, colours & 255],
+                       axis=1) / 255.0
+    dtype = np.uint8 if len(colours) <= 256 else np.uint16
+    ax.imshow(index.reshape(rgb.shape[:2]).astype(dtype), cmap=ListedColormap(palette),
+              norm=NoNorm(), interpolation='nearest', interpolation_stage='data', **kwargs)
 
 
 def room_image(smap: SemanticMap, layer: RoomLayer) -> np.ndarray:
@@ -67,8 +89,7 @@ def render_rooms_png(smap: SemanticMap, layer: RoomLayer, path: str | os.PathLik
     width_in = 10.0
     fig = Figure(figsize=(width_in, min(60.0, (width_in - 1.0) * aspect + 1.6)))
     ax = fig.subplots()
-    ax.imshow(opaque_rgba(np.flipud(room_image(smap, layer))), extent=extent,
-              interpolation='nearest')
+    show_rgb(ax, np.flipud(room_image(smap, layer)), extent=extent)
     for door in layer.doors:
         (x0, y0), (x1, y1) = door.endpoints
         ax.plot([x0, x1], [y0, y1], '-', color='#d62728', lw=1.6, solid_capstyle='butt')
