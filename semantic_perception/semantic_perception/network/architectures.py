@@ -15,7 +15,9 @@ Inference-only speed-ups (float32 outputs equal to float rounding):
     pooling or a dozen shifted adds. Each elementwise operation is a parallel region that
     wakes the other OpenMP thread; with sleeping (PASSIVE) threads, and more so on shared
     cores, those wake-ups rather than the arithmetic dominate a single-image forward pass
-    (``bench/perception.py``).
+    (``bench/perception.py``);
+  * fully connected layers of a batch of 8 or more images run as oneDNN's matrix product
+    (:class:`Linear`) on the same weights.
 """
 
 from __future__ import annotations
@@ -173,6 +175,38 @@ _softmax32 = Softmax32()
 HEAVY_LINEAR_WEIGHTS = 2_000_000
 
 
+#: Rows (images) from which a float32 fully connected layer runs as oneDNN's matrix product
+#: (:class:`Linear`): measured 1.3-2.2x faster than torch's default product for AlexNet's
+#: fc6-fc8 at 8-100 rows on 2 cores, slower at 1-3 rows (``bench/perception.py`` compares the
+#: whole network with plain eager torch).
+ONEDNN_LINEAR_MIN_ROWS = 8
+
+
+class Linear(nn.Linear):
+    """``nn.Linear`` (the same parameters and state_dict keys) whose product, for a batch of
+    at least :data:`ONEDNN_LINEAR_MIN_ROWS` rows of float32 on the CPU at inference (no
+    autograd, not tracing), runs as oneDNN's ``torch.ops.mkldnn._linear_pointwise`` -- what
+    torch's own compiler emits -- on the same, unpacked weight: no second copy of fc6's 151
+    MB. The same product to float rounding (a few 1e-6 on AlexNet's fc6). Fewer rows (a
+    single image) take ``F.linear``, whose matrix-vector product streams the weights faster.
+    A torch build without the operation falls back to ``F.linear`` for good."""
+
+    _onednn = hasattr(torch.ops.mkldnn, '_linear_pointwise') and \
+        torch.backends.mkldnn.is_available()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if Linear._onednn and x.dim() == 2 and x.shape[0] >= ONEDNN_LINEAR_MIN_ROWS and \
+                x.dtype == torch.float32 and self.weight.dtype == torch.float32 and \
+                x.device.type == 'cpu' and not torch.is_grad_enabled() and \
+                not torch.jit.is_tracing():
+            try:
+                return torch.ops.mkldnn._linear_pointwise(x, self.weight, self.bias, 'none',
+                                                          [], '')
+            except RuntimeError:               # a build that has the name, not the kernel
+                Linear._onednn = False
+        return F.linear(x, self.weight, self.bias)
+
+
 def is_heavy(module: nn.Module) -> bool:
     """Convolutions and large fully connected layers: the layers that pay for a second thread
     in a single-image forward pass (see :class:`LightOnOneThread`)."""
@@ -270,12 +304,12 @@ class TorchvisionAlexNet(nn.Module):
         self.avgpool = nn.AdaptiveAvgPool2d((6, 6))
         self.classifier = nn.Sequential(
             nn.Dropout(),
-            nn.Linear(c5 * 6 * 6, hidden),
+            Linear(c5 * 6 * 6, hidden),
             nn.ReLU(inplace=True),
             nn.Dropout(),
-            nn.Linear(hidden, hidden),
+            Linear(hidden, hidden),
             nn.ReLU(inplace=True),
-            nn.Linear(hidden, num_classes),
+            Linear(hidden, num_classes),
         )
         self.input_size = (224, 224)
         self.feature_name = 'fc7'
@@ -355,7 +389,7 @@ def _linear(layer: CaffeLayer, in_features: int, source: str) -> nn.Linear:
     out = p['num_output']
     if out < 1:
         raise ModelFileError(source, f'layer {layer.name!r}: num_output missing')
-    linear = nn.Linear(in_features, out, bias=p['bias_term'])
+    linear = Linear(in_features, out, bias=p['bias_term'])
     shape = (in_features, out) if p['transpose'] else (out, in_features)
     weight = _blob(layer, 0, shape, source)
     with torch.no_grad():
