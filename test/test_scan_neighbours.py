@@ -83,9 +83,10 @@ def _literal_icp(query, reference, initial, iterations, max_distance, huber, tol
     replaced)."""
     pose = np.asarray(initial, dtype=np.float64).copy()
     hessian = np.zeros((3, 3))
+    tree = cKDTree(reference.points)
     for _ in range(iterations):
         moved = transform(query, pose)
-        dist, idx = reference.tree.query(moved, distance_upper_bound=max_distance)
+        dist, idx = tree.query(moved, distance_upper_bound=max_distance)
         ok = np.isfinite(dist)
         if ok.sum() < 3:
             break

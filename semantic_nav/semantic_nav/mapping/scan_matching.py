@@ -61,11 +61,10 @@ def transform(points: np.ndarray, pose) -> np.ndarray:
 
 
 class ReferenceCloud:
-    """Reference points (thinned), their k-d tree and normals, in the reference frame."""
+    """Reference points (thinned) and their normals, in the reference frame."""
 
     def __init__(self, points: np.ndarray, spacing: float):
         self.points = thin_points(points, spacing)
-        self.tree = cKDTree(self.points) if len(self.points) else None
         self.normals, self.planarity = self._normals()
         self._grids: dict[float, LikelihoodGrid] = {}
         self._buckets: NeighbourBuckets | None = None
@@ -77,11 +76,15 @@ class ReferenceCloud:
         return len(self.points)
 
     def _normals(self) -> tuple[np.ndarray, np.ndarray]:
+        """(normals (n, 2), planarity (n,)) from the principal axes of each point's 6 nearest
+        points (itself included; all n in a smaller cloud); zeros for fewer than 3 points."""
         n = len(self.points)
         if n < 3:
             return np.zeros((n, 2)), np.zeros(n)
         k = min(6, n)
-        _, idx = self.tree.query(self.points, k=k)
+        # the k-d tree serves only this query (ICP's neighbours come from the buckets), so
+        # it is not kept with the cloud
+        _, idx = cKDTree(self.points).query(self.points, k=k)
         nb = self.points[idx]                                   # (n, k, 2)
         centred = nb - nb.mean(axis=1, keepdims=True)
         a = np.einsum('nk,nk->n', centred[:, :, 0], centred[:, :, 0]) / k
