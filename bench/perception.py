@@ -6,8 +6,9 @@ see docs/perception.md):
   * float32 (the shipped default, exact): CNN forward of one 227x227 image (Places205
     CaffeNet topology) [ms] (target <= 20 ms) and batched throughput, batch 32 [images/s]
     (target >= 120), each technique paired with plain eager torch (stock layers, NCHW,
-    ``no_grad``) in the same run: channels-last memory, ``inference_mode``, the project's layers
-    (and the same with its light layers of a single image not confined to one thread),
+    ``no_grad``, reading the same fully connected weight tensors) in the same run:
+    channels-last memory, ``inference_mode``, the project's layers (and the same with its
+    light layers of a single image not confined to one thread),
     ``torch.jit.freeze``, ``torch.jit.optimize_for_inference`` (oneDNN), one thread;
   * the same network with other OpenMP wait policies (ACTIVE; libgomp's bounded spin before
     sleeping), each in a separate process (the policy is fixed when torch loads);
@@ -68,11 +69,20 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-def _naive_caffenet(net):
-    """The same layers in torch's stock modules, NCHW, in Caffe's order."""
+def _naive_caffenet(net, fc_from=None):
+    """The same layers in torch's stock modules, NCHW, in Caffe's order.
+
+    ``fc_from``: a network built by the project from ``net`` whose fully connected weights
+    the stock layers use (the same values, the same tensors). Why: the paired rows alternate
+    the two networks, and with two copies of fc6-fc8 (220 MB each) each network's pass
+    evicts the other's weights from the shared last-level cache -- a cost that a process
+    running one network does not pay, and that made the paired rows read slower than the
+    network in a process of its own."""
     import torch
     from torch import nn
 
+    shared = iter([m for m in fc_from.modules() if isinstance(m, nn.Linear)]
+                  if fc_from is not None else [])
     mods = []
     for layer in net.layers:
         p = layer.params
@@ -92,8 +102,13 @@ def _naive_caffenet(net):
             if not any(isinstance(m, nn.Linear) for m in mods):
                 mods.append(nn.Flatten())
             lin = nn.Linear(layer.blobs[0].shape[1], p['num_output'])
-            lin.weight.data = torch.from_numpy(layer.blobs[0])
-            lin.bias.data = torch.from_numpy(layer.blobs[1])
+            source = next(shared, None)
+            if source is not None:
+                assert torch.equal(source.weight, torch.from_numpy(layer.blobs[0]))
+                lin.weight, lin.bias = source.weight, source.bias
+            else:
+                lin.weight.data = torch.from_numpy(layer.blobs[0])
+                lin.bias.data = torch.from_numpy(layer.blobs[1])
             mods.append(lin)
         elif layer.type == 'Softmax':
             mods.append(nn.Softmax(dim=1))
@@ -161,9 +176,9 @@ def bench_float32_techniques(bench: Bench, repeat: int, quick: bool) -> dict:
     from semantic_perception.network.synthetic import random_caffenet
 
     net = random_caffenet(205, seed=0)
-    naive = _naive_caffenet(net)
-    naive_cl = _naive_caffenet(net).to(memory_format=torch.channels_last)
     ours = build_caffe_chain(net).eval().to(memory_format=torch.channels_last)
+    naive = _naive_caffenet(net, fc_from=ours)
+    naive_cl = _naive_caffenet(net, fc_from=ours).to(memory_format=torch.channels_last)
 
     def cl(t):
         return t.contiguous(memory_format=torch.channels_last)
