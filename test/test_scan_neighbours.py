@@ -78,6 +78,18 @@ def test_buckets_are_rebuilt_only_for_a_larger_radius():
     assert empty.order.shape == (0,)
 
 
+@pytest.mark.parametrize('radius', [0.1, 0.3, 2.0])
+def test_the_clouds_buckets_on_its_kept_box_equal_standalone_ones(radius):
+    reference = ReferenceCloud(_cloud(np.random.default_rng(4)), 0.05)
+    kept = reference.buckets(radius)                  # laid out on the cloud's lo / hi
+    alone = NeighbourBuckets(reference.points, radius)  # computes the box itself
+    np.testing.assert_array_equal(kept.origin, alone.origin)
+    assert (kept.cell, kept.shape) == (alone.cell, alone.shape)
+    np.testing.assert_array_equal(kept.starts, alone.starts)
+    np.testing.assert_array_equal(kept.order, alone.order)
+    assert len(kept.kernel_args) == 8 and kept.kernel_args[3:] == alone.kernel_args[3:]
+
+
 def _literal_icp(query, reference, initial, iterations, max_distance, huber, tolerance):
     """Point-to-line Gauss-Newton ICP written out in numpy (the form the compiled loop
     replaced)."""

@@ -53,6 +53,13 @@ def thin_points(points: np.ndarray, spacing: float) -> np.ndarray:
     return points[np.sort(first)]
 
 
+def _bounds(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo (2,), hi (2,)) [m]: the bounding box of points (M, 2); zeros for none."""
+    if len(points) == 0:
+        return np.zeros(2), np.zeros(2)
+    return points.min(axis=0), points.max(axis=0)
+
+
 def transform(points: np.ndarray, pose) -> np.ndarray:
     """Points (N, 2) from a frame at ``pose`` [x, y, θ] into the parent frame."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -68,9 +75,9 @@ class ReferenceCloud:
         self.normals, self.planarity = self._normals()
         self._grids: dict[float, LikelihoodGrid] = {}
         self._buckets: NeighbourBuckets | None = None
-        # bounding box (2,), (2,) [m]: every match against this cloud asks for it
-        self.lo = self.points.min(axis=0) if len(self.points) else np.zeros(2)
-        self.hi = self.points.max(axis=0) if len(self.points) else np.zeros(2)
+        # bounding box (2,), (2,) [m]: every match against this cloud asks for it (and its
+        # neighbour buckets are laid out on it)
+        self.lo, self.hi = _bounds(self.points)
 
     def __len__(self) -> int:
         return len(self.points)
@@ -111,7 +118,7 @@ class ReferenceCloud:
         """The points bucketed for nearest-neighbour queries within ``radius`` [m], built
         once (and again only for a larger radius)."""
         if self._buckets is None or self._buckets.cell < radius:
-            self._buckets = NeighbourBuckets(self.points, radius)
+            self._buckets = NeighbourBuckets(self.points, radius, (self.lo, self.hi))
         return self._buckets
 
 
@@ -128,12 +135,16 @@ class NeighbourBuckets:
     tests in a loop that stays in compiled code, where the tree costs a Python call per
     iteration. The answer is the same point (nearest, ties aside: thinned points are never
     duplicates).
+
+    ``box`` is the points' bounding box (lo (2,), hi (2,)) [m] where the caller keeps it
+    (:class:`ReferenceCloud` does); without it the buckets compute it.
     """
 
-    def __init__(self, points: np.ndarray, radius: float):
+    def __init__(self, points: np.ndarray, radius: float,
+                 box: tuple[np.ndarray, np.ndarray] | None = None):
         points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
-        lo = points.min(axis=0) if len(points) else np.zeros(2)
-        span = (points.max(axis=0) - lo) if len(points) else np.zeros(2)
+        lo, hi = _bounds(points) if box is None else box
+        span = hi - lo
         cell = max(float(radius), 1e-9)
         # a wide, sparse reference: coarser cells rather than a huge, empty index
         cell = max(cell, math.sqrt(float((span[0] + cell) * (span[1] + cell))
@@ -143,6 +154,13 @@ class NeighbourBuckets:
         self.shape = (int(span[0] // cell) + 1, int(span[1] // cell) + 1)
         self.starts, self.order = _bucket(points, lo[0], lo[1], cell, *self.shape)
         self.points = points
+
+    @property
+    def kernel_args(self) -> tuple:
+        """The buckets as the compiled queries (:func:`_nearest`, :func:`_icp`) take them:
+        (points, starts, order, x0, y0, cell, nx, ny)."""
+        return (self.points, self.starts, self.order, float(self.origin[0]),
+                float(self.origin[1]), self.cell, self.shape[0], self.shape[1])
 
 
 @dataclass(frozen=True)
@@ -284,9 +302,10 @@ def _transform_into(points, px, py, theta, out):
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def _icp(query, points, normals, planarity, starts, order, x0, y0, cell, nx, ny, initial,
+def _icp(query, normals, planarity, points, starts, order, x0, y0, cell, nx, ny, initial,
          iterations, max_distance, huber, tol_xy, tol_theta):
-    """The ICP loop of :func:`icp`, compiled whole: (pose (3,), Hessian (3, 3))."""
+    """The ICP loop of :func:`icp`, compiled whole: (pose (3,), Hessian (3, 3)); the buckets'
+    arguments (``points`` .. ``ny``) in the order of :attr:`NeighbourBuckets.kernel_args`."""
     pose = initial.copy()
     hessian = np.zeros((3, 3))
     n = query.shape[0]
@@ -323,13 +342,11 @@ def icp(query: np.ndarray, reference: ReferenceCloud, initial: np.ndarray, itera
     Correspondences: each moved query point (N, 2) with its nearest reference point within
     ``max_distance`` [m] (:class:`NeighbourBuckets`); the loop runs compiled, one call per
     match."""
-    b = reference.buckets(max_distance)
-    pose, hessian = _icp(np.ascontiguousarray(query, dtype=np.float64), b.points,
-                         reference.normals, reference.planarity, b.starts, b.order,
-                         float(b.origin[0]), float(b.origin[1]), b.cell, b.shape[0],
-                         b.shape[1], np.asarray(initial, dtype=np.float64),
-                         int(iterations), float(max_distance), float(huber),
-                         float(tolerance[0]), float(tolerance[1]))
+    pose, hessian = _icp(np.ascontiguousarray(query, dtype=np.float64), reference.normals,
+                         reference.planarity, *reference.buckets(max_distance).kernel_args,
+                         np.asarray(initial, dtype=np.float64), int(iterations),
+                         float(max_distance), float(huber), float(tolerance[0]),
+                         float(tolerance[1]))
     pose[2] = (pose[2] + math.pi) % (2 * math.pi) - math.pi
     return pose, hessian
 
@@ -338,14 +355,12 @@ def nearest_distances(points: np.ndarray, reference: ReferenceCloud, pose,
                       bound: float) -> np.ndarray:
     """Distance [m] (N,) from each of ``points`` (N, 2), moved by ``pose``, to its nearest
     reference point, inf where none lies within ``bound`` [m]."""
-    b = reference.buckets(bound)
     query = np.ascontiguousarray(points, dtype=np.float64)
     moved = np.empty_like(query)
     _transform_into(query, float(pose[0]), float(pose[1]), float(pose[2]), moved)
     dist = np.empty(len(query))
     idx = np.empty(len(query), dtype=np.int64)
-    _nearest(moved, b.points, b.starts, b.order, float(b.origin[0]), float(b.origin[1]),
-             b.cell, b.shape[0], b.shape[1], float(bound), dist, idx)
+    _nearest(moved, *reference.buckets(bound).kernel_args, float(bound), dist, idx)
     return dist
 
 
