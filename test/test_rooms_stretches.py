@@ -1,5 +1,5 @@
 """Door stretches and per-label counts (semantic_nav.rooms): the joining distance that
-``DOOR_JOIN`` documents, and label_counts / label_moments sharing one loop."""
+``DOOR_JOIN`` documents, and label_counts / label_moments against ``np.bincount``."""
 
 from __future__ import annotations
 

@@ -151,30 +151,48 @@ def first_cells(labels: np.ndarray, n: int) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
-def _label_moments(labels: np.ndarray, n: int, sums: bool):
-    """(n,) cells per label 0..n-1 of ``labels`` (2-D, < n; negative entries skipped) and,
-    if ``sums``, (n,) sums of their rows and of their columns (else two (0,) arrays)."""
+def _label_counts(labels: np.ndarray, n: int) -> np.ndarray:
+    """(n,) cells per label 0..n-1 of ``labels`` (2-D, < n; negative entries skipped)."""
     count = np.zeros(n, np.int64)
-    m = n if sums else 0
-    srow = np.zeros(m, np.float64)
-    scol = np.zeros(m, np.float64)
     h, w = labels.shape
     for r in range(h):
         for c in range(w):
             k = labels[r, c]
             if k >= 0:
                 count[k] += 1
-                if sums:
-                    srow[k] += r
-                    scol[k] += c
+    return count
+
+
+def label_counts(labels: np.ndarray, n: int) -> np.ndarray:
+    """(n,) cells per label 0..n-1 of ``labels`` (2-D, non-negative, < n): ``np.bincount``
+    without its conversion to 64 bits."""
+    return _label_counts(np.ascontiguousarray(labels), int(n))
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def _label_moments(labels: np.ndarray, n: int):
+    """(n,) cells, sums of rows and sums of columns per label 0..n-1 of ``labels`` (2-D,
+    < n; negative entries skipped)."""
+    count = np.zeros(n, np.int64)
+    srow = np.zeros(n, np.float64)
+    scol = np.zeros(n, np.float64)
+    h, w = labels.shape
+    for r in range(h):
+        for c in range(w):
+            k = labels[r, c]
+            if k >= 0:
+                count[k] += 1
+                srow[k] += r
+                scol[k] += c
     return count, srow, scol
 
 
 def label_moments(labels: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(n,) cell count, sum of rows and sum of columns per label of ``labels`` (2-D); label 0
     (and anything below) is background: its entries are 0."""
-    count, srow, scol = _label_moments(np.ascontiguousarray(labels), int(n), True)
-    # the shared loop counts label 0 too (label_counts wants it); here it is background
+    count, srow, scol = _label_moments(np.ascontiguousarray(labels), int(n))
+    # label 0 goes through the loop like any label and is zeroed here, so the loop's one test
+    # (negative entries) does not branch between background and room cells
     count[:1] = 0
     srow[:1] = 0.0
     scol[:1] = 0.0
@@ -284,8 +302,3 @@ def wall_openings(obstacle: np.ndarray, min_gap: int, max_gap: int, jamb: int,
     _openings(obstacle, False, min_gap, max_gap, jamb, max_wall, out)
     return out
 
-
-def label_counts(labels: np.ndarray, n: int) -> np.ndarray:
-    """(n,) cells per label 0..n-1 of ``labels`` (2-D, non-negative, < n): ``np.bincount``
-    without its conversion to 64 bits (the counting loop of :func:`label_moments`)."""
-    return _label_moments(np.ascontiguousarray(labels), int(n), False)[0]
