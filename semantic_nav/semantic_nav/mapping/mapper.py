@@ -107,8 +107,8 @@ class MapperStats:
     """Refused scan matches by ``sequential/<gate>`` and ``loop/<gate>``: the gate names of
     :attr:`~semantic_nav.mapping.scan_matching.MatchResult.kind`, and for loop closures also
     ``loop/free_space`` and ``loop/inconsistent`` (the free-space and χ² gates after the
-    match; read back as :attr:`loop_free_space` / :attr:`loop_inconsistent`). A refused
-    match adds no factor, so the estimate keeps the odometry (no jump) — except that a degenerate
+    match; the latter read back as :attr:`loop_inconsistent`). A refused match adds no
+    factor, so the estimate keeps the odometry (no jump) — except that a degenerate
     sequential match keeps the directions it constrains (``sequential_constrained``). The
     node publishes each key on /diagnostics as ``match_refused/<key>``."""
     rollbacks: int = 0
@@ -116,14 +116,8 @@ class MapperStats:
     input_restarts: int = 0
     """Confirmed stamp discontinuities (``input_restart``; docs/mapping.md, "Time")."""
 
-    # Read-only views, not fields: ``match_refused`` is the one count, so the two can never
-    # disagree (they were counted twice before).
-    @property
-    def loop_free_space(self) -> int:
-        """Loop closures refused by the free-space (aliasing) gate:
-        ``match_refused['loop/free_space']``."""
-        return self.match_refused['loop/free_space']
-
+    # A read-only view, not a field: ``match_refused`` is the one count, so the view and it
+    # can never disagree (they were counted twice before).
     @property
     def loop_inconsistent(self) -> int:
         """Loop closures refused by the χ² gate: ``match_refused['loop/inconsistent']``."""
