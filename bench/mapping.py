@@ -289,10 +289,11 @@ def bench_csail(bench: Bench):
     return mapper
 
 
-#: Seeds of the drift added to the logs: one recovered map per seed and case (7: the
-#: former single figure, printed on its own as well).
+#: Seeds of the drift added to the logs: one recovered map per seed and case.
 DRIFT_SEEDS = tuple(range(1, 9))
-assert 7 in DRIFT_SEEDS
+#: The drift seed of the former single figure, one of :data:`DRIFT_SEEDS`: its map's ATE is
+#: printed on its own as well.
+FORMER_DRIFT_SEED = 7
 
 
 def bench_drift_recovery(bench: Bench) -> None:
@@ -302,7 +303,11 @@ def bench_drift_recovery(bench: Bench) -> None:
     nanometres flips some gate decisions and moves ACES case 2 between 0.22 and 0.27 m
     (docs/mapping.md; found with throwaway scripts), with this code and the one before. So
     the target applies to the mean over :data:`DRIFT_SEEDS`; the max over them and the
-    seed-7 draw (the former single figure) are printed beside it."""
+    :data:`FORMER_DRIFT_SEED` draw (the former single figure) are printed beside it."""
+    if FORMER_DRIFT_SEED not in DRIFT_SEEDS:
+        # its row reads that seed's map: refused before any map is built, not after all
+        raise ValueError(f'FORMER_DRIFT_SEED {FORMER_DRIFT_SEED} is not one of DRIFT_SEEDS '
+                         f'{DRIFT_SEEDS}')
     from semantic_nav.mapping.carmen import read_carmen_log
     from semantic_nav.mapping.commands import compare_with_reference
     from semantic_nav.mapping.synthetic import drifted_log
@@ -327,7 +332,7 @@ def bench_drift_recovery(bench: Bench) -> None:
                   'm', '<= 0.23', note=f'max {max(over):.3f} m (seed '
                   f'{max(DRIFT_SEEDS, key=errors.get)}); drift {np.mean(drift):.1f} m rms on '
                   f'average; {np.mean(walls):.1f} s per map')
-        bench.add(f'{label}: ATE rms, seed 7', errors[7], 'm',
+        bench.add(f'{label}: ATE rms, seed {FORMER_DRIFT_SEED}', errors[FORMER_DRIFT_SEED], 'm',
                   note='one draw (the former single figure; chaotic, see the docstring)')
 
 
