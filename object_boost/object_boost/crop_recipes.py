@@ -138,9 +138,11 @@ def classify_spread(model, crops: Sequence[np.ndarray], recipe: str, batch_size:
 
     def share(k: int) -> np.ndarray:
         # one torch thread in this worker: its own OpenMP and MKL counts only, where they can
-        # be set alone; else torch's set_num_threads, whose process default the caller
-        # restores below
-        if not (local and set_local_threads(1)):
+        # be set alone (set_local_threads(1) then always succeeds); else torch's
+        # set_num_threads, whose process default the caller restores below
+        if local:
+            set_local_threads(1)
+        else:
             torch.set_num_threads(1)
         first, last = k * n // workers, (k + 1) * n // workers
         return np.concatenate([
