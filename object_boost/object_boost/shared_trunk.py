@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -244,11 +244,12 @@ def _region_affine(spec) -> tuple[torch.Tensor, torch.Tensor]:
     mean image (3, H, W) is replaced by its per-channel mean (a region is not input-sized)."""
     from semantic_perception.network.preprocessing import input_affine
 
-    gain, offset = input_affine(spec)
-    if offset.ndim != 1:
+    if spec.mean.ndim != 1:
         # averaged before the division by std, as the trunk always did: bit for bit the same
-        # offset (the (H, W, 3) offset image's average can differ in the last bits)
-        offset = (spec.mean.reshape(3, -1).mean(axis=1) / spec.std).astype(np.float32)
+        # offset (the (H, W, 3) offset image's average can differ in the last bits), and the
+        # offset image the region would not use is never built
+        spec = replace(spec, mean=spec.mean.reshape(3, -1).mean(axis=1))
+    gain, offset = input_affine(spec)
     return torch.from_numpy(gain), torch.from_numpy(offset)
 
 
