@@ -64,7 +64,7 @@ class LoopHypothesis:
 class LoopClosureSearch:
     """See the module docstring. ``stats`` has the counters ``loop_attempts`` and
     ``match_refused`` (the mapper's :class:`~semantic_nav.mapping.mapper.MapperStats`, whose
-    ``loop_free_space`` / ``loop_inconsistent`` read ``match_refused``)."""
+    ``loop_inconsistent`` reads ``match_refused``)."""
 
     def __init__(self, config: MappingConfig, stats, log: Callable[[str], None]):
         self.config = config
