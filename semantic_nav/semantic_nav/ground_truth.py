@@ -119,8 +119,8 @@ def _read_columns(path: Path, required: list[str], optional: tuple[str, ...] = (
                   ) -> dict[str, list[str]]:
     """The ``required`` and present ``optional`` columns of a CSV file with a header row, as
     one list of strings per column (blank lines skipped; a field a short row lacks reads as
-    ''). Columns rather than a dict per row: an hour's ``poses.csv`` has some 36,000 rows,
-    and a dict per row took tens of MB for as long as the replay's outputs ran.
+    ''). Columns rather than a dict per row: an hour's ``poses.csv`` has tens of thousands
+    of rows, and a dict per row costs hundreds of bytes at the replay's memory peak.
     GroundTruthError names the file (and line) of anything unreadable."""
     try:
         with open(path, encoding='utf-8', newline='') as handle:
