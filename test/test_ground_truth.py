@@ -54,7 +54,7 @@ def test_optional_environment_and_blank_lines(tmp_path):
 
 @pytest.mark.parametrize('name, text, problem', [
     ('places.csv', 'stamp_ns,label\n10\n', 'line 2 has 1 fields'),
-    ('places.csv', b'stamp_ns,label\n10,\xff\xfe\n', 'not a UTF-8 CSV'),
+    ('places.csv', b'stamp_ns,label\n10,\xff\xfe\n', 'not UTF-8 text'),
     ('places.csv', 'stamp_ns,label\n99999999999999999999,a\n', 'bad stamp'),
     ('places.csv', '', 'expected columns'),
     ('poses.csv', 'stamp_ns,x,y,theta\n10,1.0,oops,0\n', 'poses.csv: bad y'),

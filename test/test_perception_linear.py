@@ -15,6 +15,9 @@ from semantic_perception.network.architectures import (
     build_caffe_chain,
 )
 
+needs_onednn = pytest.mark.skipif(not Linear._onednn,
+                                  reason='this torch build has no oneDNN linear')
+
 
 @pytest.fixture
 def calls(monkeypatch):
@@ -30,7 +33,7 @@ def calls(monkeypatch):
     return count
 
 
-@pytest.mark.skipif(not Linear._onednn, reason='this torch build has no oneDNN linear')
+@needs_onednn
 @pytest.mark.parametrize('bias', [True, False])
 @pytest.mark.parametrize('rows', [1, ONEDNN_LINEAR_MIN_ROWS - 1, ONEDNN_LINEAR_MIN_ROWS, 100])
 def test_batches_take_onednn_and_equal_torch(calls, rows, bias):
@@ -44,6 +47,7 @@ def test_batches_take_onednn_and_equal_torch(calls, rows, bias):
     assert calls['n'] == (rows >= ONEDNN_LINEAR_MIN_ROWS)
 
 
+@needs_onednn
 def test_autograd_and_other_dtypes_take_torch(calls):
     layer = Linear(64, 16)
     x = torch.randn(32, 64)
@@ -55,9 +59,18 @@ def test_autograd_and_other_dtypes_take_torch(calls):
     assert calls['n'] == 0
 
 
+@needs_onednn
+def test_wrong_input_width_is_torchs_error_and_keeps_onednn():
+    layer = Linear(64, 16)
+    with torch.inference_mode(), pytest.raises(RuntimeError, match='shapes cannot be multiplied'):
+        layer(torch.randn(ONEDNN_LINEAR_MIN_ROWS, 65))
+    assert Linear._onednn is True
+
+
+@needs_onednn
 def test_a_build_without_the_kernel_falls_back_for_good(monkeypatch):
     def refuse(*args):
-        raise RuntimeError('no kernel registered')
+        raise NotImplementedError("Could not run 'mkldnn::_linear_pointwise' on 'CPU'")
 
     monkeypatch.setattr(torch.ops.mkldnn, '_linear_pointwise', refuse)
     monkeypatch.setattr(Linear, '_onednn', True)
@@ -68,6 +81,7 @@ def test_a_build_without_the_kernel_falls_back_for_good(monkeypatch):
     assert Linear._onednn is False
 
 
+@needs_onednn
 def test_caffe_batch_matches_the_reference_through_onednn(calls):
     net = small_caffenet(seed=4)
     chain = build_caffe_chain(net)
@@ -79,4 +93,4 @@ def test_caffe_batch_matches_the_reference_through_onednn(calls):
         ref_prob, ref_fc7 = reference_caffe_forward(net, x)
     torch.testing.assert_close(prob, ref_prob, rtol=1e-4, atol=1e-6)
     torch.testing.assert_close(fc7, ref_fc7, rtol=1e-4, atol=1e-4)
-    assert calls['n'] == (3 if Linear._onednn else 0)  # fc6, fc7, fc8
+    assert Linear._onednn and calls['n'] == 3  # fc6, fc7, fc8

@@ -143,8 +143,10 @@ def _read_columns(path: Path, required: list[str], optional: tuple[str, ...] = (
                     column.append(row[i] if i < len(row) else '')
     except OSError as exc:
         raise GroundTruthError(f'{path}: cannot read: {exc.strerror or exc}') from exc
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise GroundTruthError(f'{path}: not a UTF-8 CSV file: {exc}') from exc
+    except UnicodeDecodeError as exc:
+        raise GroundTruthError(f'{path}: not UTF-8 text: {exc}') from exc
+    except csv.Error as exc:
+        raise GroundTruthError(f'{path}: cannot parse as CSV: {exc}') from exc
     return columns
 
 

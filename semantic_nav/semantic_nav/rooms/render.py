@@ -34,9 +34,10 @@ def show_rgb(ax, rgb: np.ndarray, **kwargs) -> None:
     memory of a replay's outputs. A map picture has
     a few dozen colours, so the image goes in as one uint8 (or uint16) index per cell through
     a :class:`~matplotlib.colors.ListedColormap` of exactly those colours with ``NoNorm``, and
-    matplotlib resamples the indices instead. Nearest sampling of an index picks the same
-    cell as nearest sampling of its colour, so the PNG is the same, pixel for pixel, for about
-    half the traced memory (test_rooms_render)."""
+    matplotlib resamples a float32 copy of the indices (4 bytes a cell) instead. Nearest
+    sampling of an index picks the same cell as nearest sampling of its colour, so the
+    picture is the same, pixel for pixel, for about half the traced memory
+    (test_rooms_render)."""
     from matplotlib.colors import ListedColormap, NoNorm
 
     rgb = np.asarray(rgb, np.uint8)

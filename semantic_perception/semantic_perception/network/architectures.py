@@ -188,21 +188,25 @@ class Linear(nn.Linear):
     autograd, not tracing), runs as oneDNN's ``torch.ops.mkldnn._linear_pointwise`` -- what
     torch's own compiler emits -- on the same, unpacked weight: no second copy of fc6's 151
     MB. The same product to float rounding (a few 1e-6 on AlexNet's fc6). Fewer rows (a
-    single image) take ``F.linear``, whose matrix-vector product streams the weights faster.
-    A torch build without the operation falls back to ``F.linear`` for good."""
+    single image) take ``F.linear``, whose matrix-vector product streams the weights faster,
+    and so does everything else (other shapes, dtypes, devices, ``torch.backends.mkldnn``
+    disabled): their errors are torch's own. A torch build that has the operation's name but
+    no CPU kernel for it (``NotImplementedError``) falls back to ``F.linear`` for good."""
 
     _onednn = hasattr(torch.ops.mkldnn, '_linear_pointwise') and \
         torch.backends.mkldnn.is_available()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if Linear._onednn and x.dim() == 2 and x.shape[0] >= ONEDNN_LINEAR_MIN_ROWS and \
-                x.dtype == torch.float32 and self.weight.dtype == torch.float32 and \
-                x.device.type == 'cpu' and not torch.is_grad_enabled() and \
-                not torch.jit.is_tracing():
+        # is_tracing() first: the shape tests below would otherwise warn inside a trace
+        if not torch.jit.is_tracing() and Linear._onednn and torch.backends.mkldnn.enabled \
+                and x.dim() == 2 and x.shape[0] >= ONEDNN_LINEAR_MIN_ROWS and \
+                x.shape[1] == self.in_features and x.dtype == torch.float32 and \
+                self.weight.dtype == torch.float32 and x.device.type == 'cpu' and \
+                not torch.is_grad_enabled():
             try:
                 return torch.ops.mkldnn._linear_pointwise(x, self.weight, self.bias, 'none',
                                                           [], '')
-            except RuntimeError:               # a build that has the name, not the kernel
+            except NotImplementedError:        # the name without a kernel for these inputs
                 Linear._onednn = False
         return F.linear(x, self.weight, self.bias)
 
