@@ -9,7 +9,7 @@ import pytest
 from matplotlib.figure import Figure
 from PIL import Image
 
-from semantic_nav.rooms.render import show_rgb
+from semantic_nav.rooms.render import indexed_image, show_rgb
 
 
 def _png(draw, size=(6.0, 4.0)) -> np.ndarray:
@@ -66,3 +66,22 @@ def test_about_half_the_transient_memory_of_rgb():
 
     ours, plain = peak(lambda ax: show_rgb(ax, rgb)), peak(_plain(rgb))
     assert ours < 0.6 * plain, (ours, plain)
+
+
+def test_one_indexed_image_on_several_axes():
+    rgb = _map_like(np.random.default_rng(9))
+    rgba = np.concatenate([rgb, np.full((*rgb.shape[:2], 1), 255, np.uint8)], axis=2)
+
+    def two_panels(draw):
+        fig = Figure(figsize=(5.0, 6.0))
+        for ax in fig.subplots(2, 1):
+            draw(ax)
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format='png', dpi=100)
+        buffer.seek(0)
+        return np.asarray(Image.open(buffer).convert('RGBA'))
+
+    picture = indexed_image(rgb)
+    ours = two_panels(lambda ax: ax.imshow(**picture, extent=(0, 7, 0, 4.5)))
+    assert np.array_equal(ours, two_panels(
+        lambda ax: ax.imshow(rgba, interpolation='nearest', extent=(0, 7, 0, 4.5))))

@@ -40,12 +40,13 @@ def render_plans_png(smap: SemanticMap, plans: Sequence[Plan], path: str | os.Pa
     g = smap.geometry
     extent = (g.origin_x, g.origin_x + g.width * g.resolution,
               g.origin_y, g.origin_y + g.height * g.resolution)
-    from semantic_nav.rooms.render import room_image, show_rgb
+    from semantic_nav.rooms.render import indexed_image, room_image
 
     if rooms is not None:
         image = np.flipud(room_image(smap, rooms))
     else:
         image = np.flipud(smap.label_image())  # row 0 is the origin (bottom)
+    picture = indexed_image(image)  # indexed once, drawn on every panel
     panels = max(1, len(plans))
     aspect = g.height / max(g.width, 1)
     width_in = 8.0
@@ -54,7 +55,7 @@ def render_plans_png(smap: SemanticMap, plans: Sequence[Plan], path: str | os.Pa
     fig = Figure(figsize=(width_in, min(60.0, panels * panel_in + legend_in)))
     axes = fig.subplots(panels, 1, squeeze=False)[:, 0]
     for i, ax in enumerate(axes):
-        show_rgb(ax, image, extent=extent)
+        ax.imshow(**picture, extent=extent)
         for door in rooms.doors if rooms is not None else ():
             (x0, y0), (x1, y1) = door.endpoints
             ax.plot([x0, x1], [y0, y1], '-', color='#d62728', lw=1.0)

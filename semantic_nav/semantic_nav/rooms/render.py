@@ -27,7 +27,15 @@ _TINTS = np.array([(222, 222, 222), (204, 222, 240), (240, 222, 204), (214, 238,
 
 def show_rgb(ax, rgb: np.ndarray, **kwargs) -> None:
     """Draw an (H, W, 3) uint8 RGB image on matplotlib axes ``ax`` with nearest-neighbour
-    sampling, as palette indices (``kwargs`` go to ``imshow``, e.g. ``extent``).
+    sampling, as palette indices (``kwargs`` go to ``imshow``, e.g. ``extent``); the same as
+    ``ax.imshow(**indexed_image(rgb), **kwargs)``, which draws one image on several axes
+    without indexing it again."""
+    ax.imshow(**indexed_image(rgb), **kwargs)
+
+
+def indexed_image(rgb: np.ndarray) -> dict:
+    """``imshow`` arguments (``X``, ``cmap``, ``norm``, ``interpolation``...) that draw the
+    (H, W, 3) uint8 RGB image ``rgb`` as palette indices with nearest-neighbour sampling.
 
     Why not ``imshow(rgb)``: matplotlib resamples an RGB(A) image in float32 RGBA at the
     output resolution (16 bytes a screen pixel, in several temporaries), the largest transient
@@ -45,14 +53,13 @@ def show_rgb(ax, rgb: np.ndarray, **kwargs) -> None:
         | rgb[..., 2]
     colours, index = np.unique(packed, return_inverse=True)
     if len(colours) > 65536:  # a photograph, not a map: the plain RGBA path
-        ax.imshow(np.concatenate([rgb, np.full((*rgb.shape[:2], 1), 255, np.uint8)], axis=2),
-                  interpolation='nearest', **kwargs)
-        return
+        return {'X': np.concatenate([rgb, np.full((*rgb.shape[:2], 1), 255, np.uint8)],
+                                    axis=2), 'interpolation': 'nearest'}
     palette = np.stack([(colours >> 16) & 255, (colours >> 8) & 255, colours & 255],
                        axis=1) / 255.0
     dtype = np.uint8 if len(colours) <= 256 else np.uint16
-    ax.imshow(index.reshape(rgb.shape[:2]).astype(dtype), cmap=ListedColormap(palette),
-              norm=NoNorm(), interpolation='nearest', interpolation_stage='data', **kwargs)
+    return {'X': index.reshape(rgb.shape[:2]).astype(dtype), 'cmap': ListedColormap(palette),
+            'norm': NoNorm(), 'interpolation': 'nearest', 'interpolation_stage': 'data'}
 
 
 def room_image(smap: SemanticMap, layer: RoomLayer) -> np.ndarray:

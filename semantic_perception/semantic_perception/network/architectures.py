@@ -176,9 +176,9 @@ HEAVY_LINEAR_WEIGHTS = 2_000_000
 
 
 #: Rows (images) from which a float32 fully connected layer runs as oneDNN's matrix product
-#: (:class:`Linear`): measured 1.3-2.2x faster than torch's default product for AlexNet's
-#: fc6-fc8 at 8-100 rows on 2 cores, slower at 1-3 rows (``bench/perception.py`` compares the
-#: whole network with plain eager torch).
+#: (:class:`Linear`): faster than torch's default product for AlexNet's fc6-fc8 from 8 rows on
+#: 2 cores, slower at 1-3 rows, in a probe while building it (``bench/perception.py`` times the
+#: whole network against plain eager torch, not this layer alone).
 ONEDNN_LINEAR_MIN_ROWS = 8
 
 
@@ -187,7 +187,7 @@ class Linear(nn.Linear):
     at least :data:`ONEDNN_LINEAR_MIN_ROWS` rows of float32 on the CPU at inference (no
     autograd, not tracing), runs as oneDNN's ``torch.ops.mkldnn._linear_pointwise`` -- what
     torch's own compiler emits -- on the same, unpacked weight: no second copy of fc6's 151
-    MB. The same product to float rounding (a few 1e-6 on AlexNet's fc6). Fewer rows (a
+    MB. The same product to float rounding (test_perception_linear). Fewer rows (a
     single image) take ``F.linear``, whose matrix-vector product streams the weights faster,
     and so does everything else (other shapes, dtypes, devices, ``torch.backends.mkldnn``
     disabled): their errors are torch's own. A torch build that has the operation's name but
