@@ -57,6 +57,7 @@ def test_optional_environment_and_blank_lines(tmp_path):
     ('places.csv', b'stamp_ns,label\n10,\xff\xfe\n', 'not UTF-8 text'),
     ('places.csv', 'stamp_ns,label\n99999999999999999999,a\n', 'bad stamp'),
     ('places.csv', '', 'expected columns'),
+    ('places.csv', 'stamp_ns,label,label\n10,a,b\n', r"column\(s\) \['label'\] more than once"),
     ('poses.csv', 'stamp_ns,x,y,theta\n10,1.0,oops,0\n', 'poses.csv: bad y'),
     ('poses.csv', 'stamp_ns,x,y,theta\n10,1.0,2.0\n', 'poses.csv: line 2 has 3 fields'),
 ])
@@ -76,3 +77,12 @@ def test_poses_read_as_numbers(tmp_path):
     assert truth.poses.tolist() == [[1.25, -2.0, 0.5]]
     (tmp_path / 'poses.csv').write_text('stamp_ns,x,y,theta\n')
     assert load_ground_truth(tmp_path).poses.shape == (0, 3)
+
+
+def test_byte_order_mark_is_skipped(tmp_path):
+    """Spreadsheet exports often begin with a UTF-8 byte-order mark: the first column's name
+    must still read as stamp_ns."""
+    (tmp_path / 'places.csv').write_bytes(b'\xef\xbb\xbfstamp_ns,label\n10,a\n')
+    (tmp_path / 'poses.csv').write_bytes(b'\xef\xbb\xbfstamp_ns,x,y,theta\n10,1,2,0\n')
+    truth = load_ground_truth(tmp_path)
+    assert truth.labels == ('a',) and truth.poses.tolist() == [[1.0, 2.0, 0.0]]

@@ -107,6 +107,30 @@ def test_incremental_rerender_equals_a_full_rerender(corridor_runs):
     np.testing.assert_array_equal(incremental.layers, full.layers)
 
 
+def test_rerender_of_the_first_keyframes_only():
+    """``rerender(estimate)`` takes poses of the first N keyframes (N below the number
+    rendered): those move, the rest stay, and the grid equals a full render on the same
+    poses (it raised IndexError when events of later keyframes existed)."""
+    world = syn.corridor_loop_world()
+    truth = syn.loop_path(laps=0.3, step=0.1)
+    config = load_mapping_config().with_section('loop_closure', enabled=False)
+    mapper = drive(config, truth, truth, world, np.random.default_rng(3))
+    poses = mapper._rendered.copy()             # the poses the grid was drawn with
+    assert len(poses) > 3
+    before = mapper.snapshot()
+    moved = poses[:2].copy()
+    moved[:, 0] += 0.2
+    assert mapper.rerender(moved) > 0.0
+    np.testing.assert_array_equal(mapper._rendered[:2], moved)
+    np.testing.assert_array_equal(mapper._rendered[2:], poses[2:])
+    partial = mapper.snapshot()
+    assert not np.array_equal(partial.occupancy, before.occupancy)
+    mapper.rerender_all(use_estimate=False)      # on the poses now rendered
+    full = mapper.snapshot()
+    np.testing.assert_array_equal(partial.occupancy, full.occupancy)
+    np.testing.assert_array_equal(partial.layers, full.layers)
+
+
 def test_rerender_reproduces_live_mapping_exactly():
     world = syn.corridor_loop_world()
     truth = syn.loop_path(laps=0.3, step=0.1)

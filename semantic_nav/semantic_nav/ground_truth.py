@@ -121,14 +121,20 @@ def _read_columns(path: Path, required: list[str], optional: tuple[str, ...] = (
     one list of strings per column (blank lines skipped; a field a short row lacks reads as
     ''). Columns rather than a dict per row: an hour's ``poses.csv`` has tens of thousands
     of rows, and a dict per row costs hundreds of bytes at the replay's memory peak.
-    GroundTruthError names the file (and line) of anything unreadable."""
+    A leading UTF-8 byte-order mark (spreadsheet exports) is skipped; a header that names a
+    column this reads twice is ambiguous and refused. GroundTruthError names the file (and
+    line) of anything unreadable."""
     try:
-        with open(path, encoding='utf-8', newline='') as handle:
+        with open(path, encoding='utf-8-sig', newline='') as handle:
             reader = csv.reader(handle)
             header = next(reader, None)
             if header is None or any(c not in header for c in required):
                 raise GroundTruthError(f'{path}: expected columns {required}, got {header}')
             names = [*required, *(c for c in optional if c in header)]
+            twice = [c for c in names if header.count(c) > 1]
+            if twice:
+                raise GroundTruthError(f'{path}: the header names column(s) {twice} more than '
+                                       'once')
             index = [header.index(c) for c in names]
             columns = {c: [] for c in names}
             targets = list(zip(index, columns.values()))

@@ -69,11 +69,13 @@ def rerender_moved(grid: LayeredGrid, store: ObservationStore, rendered: np.ndar
     old = rendered[:len(estimate)]
     shift = np.hypot(estimate[:, 0] - old[:, 0], estimate[:, 1] - old[:, 1])
     turn = np.abs(wrap_angle(estimate[:, 2] - old[:, 2]))
-    moved = (shift > config.translation_threshold) | (turn > config.rotation_threshold)
+    moved = np.zeros(len(rendered), bool)     # keyframes beyond the first N stay put
+    moved[:len(estimate)] = (shift > config.translation_threshold) | \
+        (turn > config.rotation_threshold)
     if not np.any(moved):
         return rendered, ''
     new_rendered = rendered.copy()
-    new_rendered[:len(estimate)][moved] = estimate[moved]
+    new_rendered[moved] = estimate[moved[:len(estimate)]]
     ev_kf = store.event_keyframes()
     ev_all = np.arange(store.num_events, dtype=np.int64)
     moved_events = ev_all[moved[ev_kf]] if len(ev_kf) else ev_all[:0]
