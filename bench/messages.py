@@ -16,7 +16,10 @@ re-renders its whole map ten times in a row inside its scan callback (a long re-
 after a loop closure on a large map): the broadcast rate, its jitter (standard deviation of
 the intervals between broadcasts, sender side, in % of the period), the longest interval
 (overall and during re-renders) [ms], and the latency from publishing a scan to the first
-map -> odom message on ``/tf`` received after the mapper integrated it [ms].
+map -> odom message on ``/tf`` received after the mapper integrated it [ms]. Each broadcast
+scenario runs in a fresh process, as a node just started; the baseline is the same mapper
+without its start-up warm-up and with Python's 5 ms switch interval (``warm_up: false``,
+``gil_switch_interval: 0.005``: the node before 2026-12-18).
 """
 
 from __future__ import annotations
@@ -136,11 +139,22 @@ def bench_tf(bench: Bench) -> None:
     from semantic_nav.ros.semantic_mapper import PARAMS
 
     default_period = next(p.default for p in PARAMS if p.name == 'tf_publish_period')
-    for period, targets in ((default_period, True), (0.02, False)):
-        figures = _map_to_odom_broadcast(frames=200 if bench.quick else 600,
-                                         domain_id=81, period_s=period)
+    frames = 200 if bench.quick else 600
+    # each scenario in a fresh process, as a node just started: its kernels not yet loaded
+    cases = [(default_period, 'shipped', {}),
+             (default_period, 'before', {'warm_up': False, 'gil_switch_interval': 0.005}),
+             (0.02, 'shipped', {})]
+    for i, (period, case, params) in enumerate(cases):
+        figures = _broadcast_in_fresh_process(frames, 81 + i, period, params)
         period_ms = figures['period_s'] * 1e3
         rate = f'{1 / period:g} Hz'
+        targets = case == 'shipped' and period == default_period
+        if case == 'before':
+            bench.add(f'  before: no warm-up, Python\'s 5 ms switch interval ({rate})',
+                      figures['jitter_pct'], '%',
+                      note=f'jitter; longest interval {figures["worst_gap_ms"]:.1f} ms; '
+                      'baseline (warm_up: false, gil_switch_interval: 0.005)')
+            continue
         bench.add(f'map -> odom broadcast rate ({rate})', figures['rate_hz'], 'Hz',
                   note=f'configured {rate}{" (the default)" if targets else ""}; '
                   f'{figures["rerenders"]} re-renders, the longest '
@@ -155,11 +169,40 @@ def bench_tf(bench: Bench) -> None:
                   target='<= 50' if targets else '',
                   note=f'p90 {figures["latency_p90_ms"]:.1f} ms; {figures["scans"]} scans; '
                   'includes up to one broadcast period')
+        if targets:
+            bench.add('  start-up warm-up of that mapper (on configure)', figures['warm_up_s'],
+                      's', note='a throwaway mapper maps a synthetic drive: kernels loaded '
+                      'before the first scan')
+
+
+_FRESH = """
+import json, sys
+sys.path.insert(0, {bench!r})
+import messages
+print(json.dumps(messages._map_to_odom_broadcast(**json.loads(sys.argv[1]))))
+"""
+
+
+def _broadcast_in_fresh_process(frames: int, domain_id: int, period_s: float,
+                                mapper_params: dict) -> dict:
+    """:func:`_map_to_odom_broadcast` in a new Python process (its figures as a dict)."""
+    import json
+    import subprocess
+
+    args = json.dumps({'frames': frames, 'domain_id': domain_id, 'period_s': period_s,
+                       'mapper_params': mapper_params})
+    run = subprocess.run([sys.executable, '-c', _FRESH.format(bench=str(Path(__file__).parent)),
+                          args], capture_output=True, text=True, timeout=900)
+    if run.returncode != 0:
+        raise RuntimeError(f'broadcast scenario failed:\n{run.stderr[-3000:]}')
+    return json.loads(run.stdout.strip().splitlines()[-1])
 
 
 def _map_to_odom_broadcast(frames: int, domain_id: int, period_s: float = 0.05,
-                           rerender_every: int = 100, rerender_repeats: int = 10) -> dict:
-    """Run the scan + /tf robot against a mapper (see the module docstring)."""
+                           rerender_every: int = 100, rerender_repeats: int = 10,
+                           mapper_params: dict | None = None) -> dict:
+    """Run the scan + /tf robot against a mapper (see the module docstring);
+    ``mapper_params``: more parameters of the mapper node."""
     import bisect
     import threading
 
@@ -187,7 +230,8 @@ def _map_to_odom_broadcast(frames: int, domain_id: int, period_s: float = 0.05,
     rclpy.init(context=context, domain_id=domain_id)
     mapper = SemanticMapperNode(context=context, parameter_overrides=[
         Parameter('domain', value='office'), Parameter('tf_publish_period', value=period_s),
-        Parameter('laser_mount_source', value='config')])
+        Parameter('laser_mount_source', value='config'),
+        *(Parameter(k, value=v) for k, v in (mapper_params or {}).items())])
     robot = Node('bench_robot', context=context)
     listener = Node('bench_tf_listener', context=context)
     tf = TfBroadcaster(robot)
@@ -196,6 +240,7 @@ def _map_to_odom_broadcast(frames: int, domain_id: int, period_s: float = 0.05,
     listener.create_subscription(TFMessage, '/tf', lambda m: arrivals.append(
         time.perf_counter()) if any(t.child_frame_id == 'odom' for t in m.transforms)
         else None, TF_QOS)
+    warm_up_s = mapper.warmed_up.seconds if mapper.warmed_up is not None else 0.0
     core = mapper.mapper
     processed: list[float] = []
     windows: list[tuple[float, float]] = []
@@ -254,7 +299,7 @@ def _map_to_odom_broadcast(frames: int, domain_id: int, period_s: float = 0.05,
             'longest_rerender_s': float(max((b - a for a, b in windows), default=0.0)),
             'latency_median_ms': float(np.median(latencies) * 1e3),
             'latency_p90_ms': float(np.percentile(latencies, 90) * 1e3),
-            'scans': len(processed)}
+            'scans': len(processed), 'warm_up_s': float(warm_up_s)}
 
 
 def main() -> int:

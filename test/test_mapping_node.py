@@ -215,3 +215,59 @@ def test_refused_matches_appear_on_diagnostics_by_gate(ros_context):
         executor.shutdown()
         node.destroy_node()
         robot.destroy_node()
+
+
+def test_configure_warms_up_a_throwaway_mapper(ros_context, monkeypatch):
+    """``warm_up`` (default true) maps the synthetic drive on configure -- logged, with the
+    node's own map still empty -- and lowers the interpreter's switch interval; a failing
+    warm-up is logged as a warning and the node still starts; ``warm_up: false`` skips it."""
+    import sys
+
+    from rclpy.parameter import Parameter
+
+    import semantic_nav.mapping.warm as warm
+    from semantic_nav.ros.semantic_mapper import SemanticMapperNode
+
+    runs, logged = [], []
+    real = warm.warm_mapper
+
+    def counted(*args, **kwargs):
+        runs.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(warm, 'warm_mapper', counted)
+    monkeypatch.setattr(sys, 'getswitchinterval', lambda: 0.005)
+    intervals = []
+    monkeypatch.setattr(sys, 'setswitchinterval', intervals.append)
+    node = SemanticMapperNode(context=ros_context, parameter_overrides=[
+        Parameter('domain', value='office'), Parameter('rooms', value=True)])
+    try:
+        assert len(runs) == 1 and runs[0][2] is not None      # rooms warmed as well
+        assert node.mapper.num_keyframes == 0            # the throwaway's map is not the node's
+        assert intervals == [0.001]
+    finally:
+        node.destroy_node()
+
+    def broken(*args, **kwargs):
+        raise RuntimeError('no kernels here')
+
+    from rclpy.impl.rcutils_logger import RcutilsLogger
+
+    monkeypatch.setattr(warm, 'warm_mapper', broken)
+    monkeypatch.setattr(RcutilsLogger, 'warning',
+                        lambda self, message, **kwargs: logged.append(message))
+    node = SemanticMapperNode(context=ros_context, parameter_overrides=[
+        Parameter('domain', value='office'), Parameter('rooms', value=False)])
+    try:
+        assert node.active and node.mapper is not None
+        assert any('warm-up failed (RuntimeError: no kernels here)' in m for m in logged)
+    finally:
+        node.destroy_node()
+
+    monkeypatch.setattr(warm, 'warm_mapper', counted)
+    node = SemanticMapperNode(context=ros_context, parameter_overrides=[
+        Parameter('domain', value='office'), Parameter('warm_up', value=False)])
+    try:
+        assert len(runs) == 1 and node.active
+    finally:
+        node.destroy_node()

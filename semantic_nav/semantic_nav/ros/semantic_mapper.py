@@ -38,12 +38,16 @@ All mapping logic is in :class:`semantic_nav.mapping.mapper.SemanticMapper`; thi
 messages once and counts what it had to refuse (NodeHealth). Map messages are built on a timer
 (``publish_period``) and only when the map changed. Lifecycle: everything is created on
 configure; inputs are dropped while inactive; cleanup forgets the map
-(``autostart:=false`` for nav2_lifecycle_manager).
+(``autostart:=false`` for nav2_lifecycle_manager). Configure also maps a short synthetic drive
+with a throwaway mapper (``warm_up``, about a second; :mod:`semantic_nav.mapping.warm`), so
+that loading the compiled kernels at the first scan, loop closure or re-render never stalls
+the running node and its ``/tf`` broadcasts.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import time
 import traceback
 from collections import deque
@@ -157,6 +161,14 @@ PARAMS = (
           'map, at least', min=0.1, max=3600.0, read_only=True),
     Param('rooms_config_file', '', 'rooms.yaml to use ("" = the shipped config/rooms.yaml)',
           read_only=True),
+    Param('gil_switch_interval', 0.001, 'seconds a busy thread of this process may keep '
+          "Python's interpreter lock while another waits (sys.setswitchinterval, lowered to "
+          'this, never raised; Python\'s default 0.005): short keeps the map -> odom '
+          'broadcasts on time while the mapper works', min=0.0001, max=0.1, read_only=True),
+    Param('warm_up', True, 'on configure, map a short synthetic drive with a throwaway mapper '
+          '(about a second) so that the first scan, loop closure, re-render and room '
+          'segmentation do not stall the process and its /tf broadcasts while their compiled '
+          'code loads', read_only=True),
 )
 
 
@@ -192,6 +204,7 @@ class SemanticMapperNode(ManagedNode):
         self.mapper: SemanticMapper | None = None
         self.map_to_odom_tf: PeriodicTransform | None = None
         self.room_worker = None
+        self.warmed_up = None       # the configure warm-up's WarmUp (None: off or failed)
         super().__init__('semantic_mapper', **kwargs)
 
     def configure(self) -> None:
@@ -246,6 +259,11 @@ class SemanticMapperNode(ManagedNode):
         self.create_service(Empty, '~/clear', self._on_clear)
         self.create_timer(self.params['publish_period'], self.publish_map)
         self._configure_rooms(labels)
+        if self.params['warm_up']:
+            self._warm_up(config, labels)
+        # the broadcaster thread waits for the interpreter lock whenever the mapper runs
+        # Python code: up to the switch interval each time (see gil_switch_interval)
+        sys.setswitchinterval(min(sys.getswitchinterval(), self.params['gil_switch_interval']))
         if self.params['publish_tf']:
             self.map_to_odom_tf = PeriodicTransform(
                 self, self.frames.map, self.frames.odom, self.params['tf_publish_period'],
@@ -268,6 +286,32 @@ class SemanticMapperNode(ManagedNode):
                                                        LATCHED_QOS)
         self.room_worker = RoomWorker(config, label_config, on_error=self._on_room_error)
         self.create_timer(min(self.params['publish_period'], 1.0), self.publish_rooms)
+
+    def _warm_up(self, config, labels) -> None:
+        """:func:`semantic_nav.mapping.warm.warm_mapper` with this node's configuration, and
+        the map messages built once from its map (not published). A failure is logged and
+        the node goes on (its first scans may then stall the process once)."""
+        from semantic_nav.mapping.warm import warm_mapper
+
+        rooms = None
+        if self.room_worker is not None:
+            rooms = (self.room_worker.segmentation_config, self.room_worker.label_config)
+        try:
+            warm = warm_mapper(config, labels, rooms)
+            semantic_map_to_msgs(warm.map)
+            labels_marker_array(warm.map, max_points=self.params['label_markers_max'])
+            if warm.rooms is not None:
+                room_array_msg(warm.rooms.layer, warm.map.stamp_ns)
+                room_markers(warm.rooms.layer, self._colours, warm.map.stamp_ns)
+        except Exception as exc:
+            self.get_logger().warning(f'warm-up failed ({type(exc).__name__}: {exc}); the '
+                                      'first scans may stall the process while compiled code '
+                                      f'loads\n{traceback.format_exc()}')
+            return
+        self.warmed_up = warm
+        self.get_logger().info(
+            f'warmed up in {warm.seconds:.1f} s: {warm.scans} synthetic scans, '
+            f'{warm.loop_closures} loop closures' + (', rooms' if warm.rooms else ''))
 
     def _on_room_error(self, exc: Exception) -> None:   # from the worker thread
         self.health.reject('rooms_failed', f'{type(exc).__name__}: {exc}')
