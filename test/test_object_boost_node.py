@@ -272,3 +272,51 @@ def test_node_builds_the_chosen_default_classifier(ros_context, tmp_path):
         assert isinstance(node._booster.classifier, SharedTrunkClassifier)
     finally:
         node.destroy_node()
+
+
+def test_start_up_warm_up(ros_context, monkeypatch):
+    """``warm_up`` (default true) detects objects in one synthetic scene at start-up (timed,
+    its boxes classified); a failing warm-up does not stop the node; false skips it."""
+    from rclpy.parameter import Parameter
+
+    from object_boost.detector import ObjectBooster
+    from object_boost.ros.object_booster import ObjectBoosterNode
+
+    calls = []
+    real = ObjectBooster.detect
+
+    def counted(self, image, *args, **kwargs):
+        calls.append(image.shape)
+        return real(self, image, *args, **kwargs)
+
+    monkeypatch.setattr(ObjectBooster, 'detect', counted)
+    node = ObjectBoosterNode(classifier=FakeClassifier(KITCHEN_CONFUSIONS),
+                             context=ros_context, parameter_overrides=[
+                                 Parameter('domain', value='office'),
+                                 Parameter('max_boxes', value=30)])
+    try:
+        assert calls == [(480, 640, 3)] and node.warm_up_s is not None and node.warm_up_s > 0
+    finally:
+        node.destroy_node()
+
+    def broken(self, *args, **kwargs):
+        raise RuntimeError('no kernels')
+
+    monkeypatch.setattr(ObjectBooster, 'detect', broken)
+    node = ObjectBoosterNode(classifier=FakeClassifier(KITCHEN_CONFUSIONS),
+                             context=ros_context,
+                             parameter_overrides=[Parameter('domain', value='office')])
+    try:
+        assert node.warm_up_s is None
+    finally:
+        node.destroy_node()
+    calls.clear()
+    monkeypatch.setattr(ObjectBooster, 'detect', counted)
+    node = ObjectBoosterNode(classifier=FakeClassifier(KITCHEN_CONFUSIONS),
+                             context=ros_context, parameter_overrides=[
+                                 Parameter('domain', value='office'),
+                                 Parameter('warm_up', value=False)])
+    try:
+        assert calls == [] and node.warm_up_s is None
+    finally:
+        node.destroy_node()

@@ -194,3 +194,42 @@ def test_broken_classifier_files_are_skipped_and_diagnosed(ros_context, weights,
         executor.shutdown()
         node.destroy_node()
         peer.destroy_node()
+
+
+def test_start_up_warm_up_leaves_the_filter_alone(ros_context, weights, monkeypatch):
+    """``warm_up`` (default true) classifies one synthetic frame at start-up: timed, the
+    filter still at its prior; a failing warm-up does not stop the node; false skips it."""
+    from semantic_perception.categorizer import PlaceCategorizer
+
+    node, peer, executor = _setup(ros_context, weights)
+    try:
+        assert node.warm_up_s is not None and node.warm_up_s > 0
+        warmed = node.categorizer.filter.posterior.copy()
+        node.categorizer.reset()
+        np.testing.assert_array_equal(warmed, node.categorizer.filter.posterior)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        peer.destroy_node()
+
+    def broken(self, *args, **kwargs):
+        raise RuntimeError('no backend')
+
+    monkeypatch.setattr(PlaceCategorizer, 'warm_up', broken)
+    node, peer, executor = _setup(ros_context, weights)
+    try:
+        assert node.warm_up_s is None and node.categorizer is not None
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        peer.destroy_node()
+    monkeypatch.undo()
+    calls = []
+    monkeypatch.setattr(PlaceCategorizer, 'warm_up', lambda self, *a: calls.append(1) or 0.1)
+    node, peer, executor = _setup(ros_context, weights, warm_up=False)
+    try:
+        assert node.warm_up_s is None and calls == []
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        peer.destroy_node()

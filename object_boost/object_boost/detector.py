@@ -8,6 +8,7 @@ detector.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -172,6 +173,21 @@ class ObjectBooster:
     @property
     def categories(self) -> CategoryList:
         return self.classifier.categories
+
+    def warm_up(self, height: int = 480, width: int = 640
+                ) -> tuple[float, np.ndarray, Detections]:
+        """Detect objects in one synthetic (height, width) scene, unboosted; returns (seconds,
+        the scene (H, W, 3) uint8 RGB, its detections). Why: a process's first frame loads
+        the compiled proposal and crop kernels (holding Python's interpreter lock meanwhile,
+        which stalls every other thread of the process) and creates the network backend's
+        kernels; a node pays that at start-up instead of on its first camera frame. Nothing
+        is kept."""
+        from object_boost.synthetic import make_scene
+
+        start = time.perf_counter()
+        image, _ = make_scene(seed=0, width=width, height=height)
+        found = self.detect(image)
+        return time.perf_counter() - start, image, found
 
     def classify(self, image: np.ndarray, boxes: np.ndarray | None = None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -161,6 +161,23 @@ class PlaceCategorizer:
         return PlacePosterior(int(stamp_ns), frame_id, self.labels, self.filter.posterior, lik,
                               self.label_set.domain, self.source)
 
+    def warm_up(self, height: int = 480, width: int = 640) -> float:
+        """One synthetic (height, width) RGB frame through the network, the forests and the
+        likelihood, the filter untouched; returns the seconds it took. Why: the first
+        forward pass of a process also creates the backend's kernels (oneDNN primitives,
+        prepacked weights) and is several times slower than the next ones; a node pays that at
+        start-up instead of on its first camera frame."""
+        start = time.perf_counter()
+        yy, xx = np.mgrid[0:height, 0:width]
+        frame = np.stack([(xx * 255 // max(width - 1, 1)), (yy * 255 // max(height - 1, 1)),
+                          ((xx + yy) % 256)], axis=-1).astype(np.uint8)
+        out = self.model.predict([frame], self.mode, 1)
+        try:
+            self.likelihood_model(out.prob[0], self.forest_outputs(out.features)[0])
+        except NoEvidenceError:
+            pass           # a synthetic frame may favour no class of the domain
+        return time.perf_counter() - start
+
     def process(self, rgb: np.ndarray, stamp_ns: int, frame_id: str = '') -> PlacePosterior:
         """Classify one (H, W, 3) uint8 RGB image and update the filter."""
         start = time.perf_counter()

@@ -133,6 +133,9 @@ def _config_params(config) -> list[Param]:
               'within this of the image stamp [s]; 0 = any age', min=0.0, max=1e6),
         Param('annotated_boxes', 10, 'boxes drawn on detections/image; 0 = do not '
               'publish it', min=0, max=1000),
+        Param('warm_up', True, 'at start-up, detect objects in one synthetic scene (about '
+              'one frame\'s time): the first frame of a process loads the compiled kernels '
+              'and is not paid on the first camera frame', read_only=True),
     ]
 
 
@@ -175,9 +178,30 @@ class ObjectBoosterNode(Node):
                                  10)
         self.create_subscription(Image, 'image', self._on_image, qos_profile_sensor_data)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.warm_up_s: float | None = None
+        if values['warm_up']:
+            self._warm_up()
         self.get_logger().info(
             f'domain {labels.domain!r} ({len(labels)} places), prior table {table.source} '
             f'({table.level}), mode {self._mode}, up to {max_boxes} boxes per image')
+
+    def _warm_up(self) -> None:
+        """:meth:`ObjectBooster.warm_up`, its messages and annotation built once (not
+        published); a failure is logged and the node starts anyway."""
+        from std_msgs.msg import Header
+
+        try:
+            seconds, image, found = self._booster.warm_up()
+            detections_to_msgs(found, self._top_k, Header(frame_id='camera'))
+            if self._annotated_boxes > 0:
+                annotate(image, found, self._annotated_boxes)
+        except Exception as exc:
+            self.get_logger().warning(f'warm-up failed ({type(exc).__name__}: {exc}); the '
+                                      'first frame will be slower')
+            return
+        self.warm_up_s = seconds
+        self.get_logger().info(f'warmed up in {seconds:.2f} s: {len(found)} boxes of a '
+                               'synthetic scene')
 
     def _on_set_parameters(self, params):
         from rcl_interfaces.msg import SetParametersResult

@@ -116,6 +116,9 @@ def _params(cfg: PerceptionConfig) -> list[Param]:
               'classes drawn on the image', **ro),
         Param('overlay_top_k', nd.overlay_top_k, 'Classes drawn on the overlay', min=1,
               max=20, **ro),
+        Param('warm_up', True, 'At start-up, classify one synthetic frame (the filter '
+              'untouched): the first forward pass of a process, several times slower, is not '
+              'paid on the first camera frame', **ro),
     ]
 
 
@@ -163,6 +166,14 @@ class PlaceCategorizerNode(Node):
                  f'{", ".join(sorted(self.categorizer.forests)) or "none"}')
         self.colours = {c.name: tuple(int(x) for x in c.colour)
                         for c in self.categorizer.label_set.classes}
+        self.warm_up_s: float | None = None
+        if values['warm_up']:
+            try:
+                self.warm_up_s = self.categorizer.warm_up()
+                log.info(f'warmed up in {self.warm_up_s:.2f} s (one synthetic frame)')
+            except Exception as exc:  # the node still starts; its first frame is slower
+                log.warning(f'warm-up failed ({type(exc).__name__}: {exc}); the first frame '
+                            'will be slower')
 
         self.posterior_pub = self.create_publisher(PLACE_POSTERIOR_MSG, 'place_posterior', 10)
         self.label_pub = self.create_publisher(String, 'place_label', 10)
