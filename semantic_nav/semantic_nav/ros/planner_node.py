@@ -53,12 +53,20 @@ changes, the masks are republished (if they changed) and the active goal re-plan
 current pose. A goal that cannot be planned (outside the map, in an obstacle, unreachable,
 unknown label, no pose or map yet) is logged with the reason, counted on ``/diagnostics`` and
 publishes no path.
+
+Configure also plans on a small synthetic floor with a throwaway planner (``warm_up``;
+:mod:`semantic_nav.planning.warm`): the masks, regions and plans to a pose, a label, a room
+and out of a lethal start cell under every profile, on a map converted as the node's maps are,
+so that loading the compiled kernels at the first map, mask or plan never stalls the process
+(in ``semantic_nav_stack`` the other nodes and the mapper's ``/tf`` broadcasts) or delays the
+first answer. A failed warm-up is a warning; the node starts anyway.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+import traceback
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,6 +96,7 @@ from semantic_nav.ros.conversions import (
     path_msg,
     pose2d_from_msg,
     semantic_map_from_msgs,
+    semantic_map_to_msgs,
 )
 from semantic_nav.ros.mapping_conversions import ROOMS_TOPIC, room_layer_from_msg
 from semantic_nav.ros.tf_io import TfListener
@@ -148,6 +157,10 @@ PARAMS = [
     Param('navigator_timeout', 5.0, 'how long navigate_to_place waits for the navigator '
           'action server and for its answer to a goal or a cancel [s, wall clock]',
           min=0.0, max=3600.0),
+    Param('warm_up', True, 'on configure, plan on a small synthetic map with a throwaway '
+          'planner (masks, regions, plans to a pose, a label, a room and from a lethal start '
+          'under every profile) so that the first map, mask and plan do not stall the process '
+          'while their compiled code loads', read_only=True),
 ]
 _MAP_SYNC_WARN_S = 5.0
 KEEPOUT_MASK_TOPIC = 'semantic_keepout/mask'
@@ -176,6 +189,7 @@ class SemanticPlannerNode(ManagedNode):
         self.robot: Pose2D | None = None
         self.config = None
         self._actions: list = []
+        self.warmed_up = None       # the configure warm-up's PlannerWarmUp (None: off or failed)
         super().__init__('semantic_planner', **kwargs)   # autostart configures here
         self._declare()  # declared on configure; without autostart, now
 
@@ -270,9 +284,45 @@ class SemanticPlannerNode(ManagedNode):
             self.create_subscription(RoomArray, ROOMS_TOPIC, self._on_rooms, LATCHED_QOS)
             self.create_timer(0.2, self._rebuild_map, clock=wall)
         self.create_timer(self.params['schedule_period'], self._check_schedule, clock=wall)
+        self.warmed_up = None
+        if self.params['warm_up']:
+            self._warm_up()
         # last: nothing after them can fail, and ManagedNode does not track action servers
         self._actions = [ComputePathServer(self),
                          PlaceNavigator(self, self.params['navigator_action'])]
+
+    def _warm_up(self) -> None:
+        """:func:`semantic_nav.planning.warm.warm_planner` with this node's costs and planner
+        arguments, on a floor with the node's classes, converted as its maps arrive (the map
+        topics' message round trip; with ``map_file``, whose map the node has already
+        converted and laid out on configure, as it is). A failure is logged and the node goes
+        on (its first map and plans may then stall the process once)."""
+        from semantic_nav.planning.warm import warm_planner
+
+        if self.planner is not None:          # map_file: the node's map and classes
+            labels, to_node_map = self.planner.map.labels, None
+        else:
+            labels, to_node_map = self.map_labels, self._as_received
+        try:
+            warm = warm_planner(
+                self.config, smooth=self.params['smooth'],
+                escape_start=self.params['escape_start'],
+                min_region_cells=self.params['min_region_cells'],
+                min_speed_percent=self.get_parameter('min_speed_percent').value,
+                to_node_map=to_node_map, labels=labels)
+        except Exception as exc:
+            self.get_logger().warning(f'warm-up failed ({type(exc).__name__}: {exc}); the '
+                                      'first map and plans may stall the process while '
+                                      f'compiled code loads\n{traceback.format_exc()}')
+            return
+        self.warmed_up = warm
+        self.get_logger().info(f'warmed up in {warm.seconds:.1f} s: {warm.plans} plans')
+
+    def _as_received(self, smap: SemanticMap) -> SemanticMap:
+        """``smap`` as this node gets it from the map topics (messages and back)."""
+        occupancy, layers = semantic_map_to_msgs(smap)
+        return semantic_map_from_msgs(occupancy, layers, self.map_labels,
+                                      self.get_parameter('label_threshold').value)
 
     def activate(self) -> None:
         """Publish the filter infos, evaluate the schedule, publish what the map gives."""
