@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+import time
+
 import numpy as np
 import pytest
 
@@ -23,6 +26,9 @@ def test_nodes_build_a_map_and_plan_from_a_recording(tmp_path):
     # was refused as stale (once in a fresh-clone run with another job on the cores)
     summary = replay_with_nodes(world.bag, tmp_path / 'out', config, rate=2.0)
     assert 'played' in summary and "'scan': 401" in summary
+    # the nodes' start-up warm-ups do not make the player jump ahead and drop the start
+    processed = int(re.search(r"mapper health: \{[^}]*'scan': (\d+)", summary).group(1))
+    assert processed >= 0.95 * 401, summary
     assert 'semantic_mapper/save_map: saved' in summary
     assert "answered semantic_goal 'corridor' with a plan" in summary
     assert "from the mapper's robot pose" in summary
@@ -62,3 +68,31 @@ def test_a_bag_with_odometry_only_on_tf_plays_through_the_nodes(tmp_path):
     assert "answered semantic_goal 'corridor' with a plan" in summary
     smap = load_semantic_map(tmp_path / 'out' / 'map.semantic.yaml')
     assert np.count_nonzero(smap.occupancy_state() == 100) > 500
+
+
+def test_the_player_clock_starts_at_its_first_tick(tmp_path):
+    """Time spent between building the player and spinning it (other nodes' start-up) is not
+    played in one burst: the first tick publishes only what is due at the start."""
+    import rclpy
+    from rclpy.context import Context
+
+    from semantic_nav.replay.bag_source import BagSource
+    from semantic_nav.ros.bag_player import BagPlayer
+
+    world = generate(tmp_path / 'world', load_demo_world_config(duration=5.0), progress=False)
+    context = Context()
+    rclpy.init(context=context, domain_id=97)
+    try:
+        with BagSource(world.bag, load_replay_config().topics) as source:
+            player = BagPlayer(source.reader, {'/scan': 'scan'}, rate=4.0, context=context)
+            time.sleep(0.5)                  # 2 s of the recording at 4x
+            player._tick()
+            assert player.sim_ns == player.start_ns
+            assert sum(player.published.values()) <= 1
+            time.sleep(0.1)
+            player._tick()
+            played_s = (player.sim_ns - player.start_ns) / 1e9
+            assert 0.3 <= played_s < 1.5    # 0.1 s of wall time at 4x, with scheduling slack
+            player.destroy_node()
+    finally:
+        context.try_shutdown()

@@ -91,7 +91,10 @@ bag topic."""
         self._pending = next(self._messages, None)
         self.start_ns = int(self._pending[1]) if self._pending is not None else 0
         self._sim_ns = self.start_ns
-        self._wall_last = time.monotonic()
+        # the wall clock starts at the first tick, not now: nodes built after the player (and
+        # their start-up warm-ups) would otherwise have the recording jump ahead by the time
+        # they took, published in one burst that overflows the subscribers' queues
+        self._wall_last: float | None = None
         self.done = self._pending is None
         self.create_timer(period_s, self._tick)
 
@@ -102,7 +105,8 @@ bag topic."""
 
     def _tick(self) -> None:
         now = time.monotonic()
-        if not self.done:     # at the end the clock stands still (the recording is over)
+        if not self.done and self._wall_last is not None:
+            # at the end the clock stands still (the recording is over)
             self._sim_ns += int((now - self._wall_last) * self.rate * 1e9)
         self._wall_last = now
         if self._clock_pub is not None:
