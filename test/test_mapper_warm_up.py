@@ -23,7 +23,8 @@ from semantic_nav.geometry import Pose2D
 from semantic_nav.mapping import synthetic as syn
 from semantic_nav.mapping.config import load_mapping_config
 from semantic_nav.mapping.mapper import SemanticMapper
-from semantic_nav.mapping.warm import kernel_signatures, warm_mapper
+from semantic_nav.mapping.warm import warm_mapper
+from semantic_nav.warmup import kernel_signatures
 from semantic_nav.rooms import load_room_config
 from semantic_nav.rooms.labels import load_label_config
 from semantic_nav.rooms.observations import mapper_observations

@@ -236,17 +236,21 @@ def test_configure_warms_up_a_throwaway_mapper(ros_context, monkeypatch):
         return real(*args, **kwargs)
 
     monkeypatch.setattr(warm, 'warm_mapper', counted)
-    monkeypatch.setattr(sys, 'getswitchinterval', lambda: 0.005)
-    intervals = []
-    monkeypatch.setattr(sys, 'setswitchinterval', intervals.append)
-    node = SemanticMapperNode(context=ros_context, parameter_overrides=[
-        Parameter('domain', value='office'), Parameter('rooms', value=True)])
+    before = sys.getswitchinterval()
     try:
-        assert len(runs) == 1 and runs[0][2] is not None      # rooms warmed as well
-        assert node.mapper.num_keyframes == 0            # the throwaway's map is not the node's
-        assert intervals == [0.001]
+        sys.setswitchinterval(0.005)
+        node = SemanticMapperNode(context=ros_context, parameter_overrides=[
+            Parameter('domain', value='office'), Parameter('rooms', value=True)])
+        try:
+            assert len(runs) == 1 and runs[0][2] is not None      # rooms warmed as well
+            assert node.mapper.num_keyframes == 0       # the throwaway's map is not the node's
+            assert node.warmed_up.scans > 0 and node.warmed_up.map is None   # nothing kept
+            assert sys.getswitchinterval() == pytest.approx(0.001)
+        finally:
+            node.destroy_node()
+        assert sys.getswitchinterval() == pytest.approx(0.005)    # restored
     finally:
-        node.destroy_node()
+        sys.setswitchinterval(before)
 
     def broken(*args, **kwargs):
         raise RuntimeError('no kernels here')

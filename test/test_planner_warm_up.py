@@ -80,7 +80,7 @@ import json, pickle, sys
 from nav_msgs.msg import OccupancyGrid
 from rclpy.serialization import deserialize_message
 from semantic_nav_msgs.msg import RoomArray
-from semantic_nav.mapping.warm import kernel_signatures
+from semantic_nav.warmup import kernel_signatures
 from semantic_nav.planning.config import load_cost_config
 from semantic_nav.planning.planner import SemanticPlanner
 from semantic_nav.planning.warm import warm_planner

@@ -91,22 +91,34 @@ STEPS: dict[str, Callable[..., None]] = {
 }
 
 
-def compiled_here(packages: tuple[str, ...] = ('semantic_nav', 'object_boost')
-                  ) -> dict[str, list[str]]:
-    """{kernel: [signatures]} of the numba kernels of ``packages`` that this process compiled
-    instead of loading them from the cache (empty after a complete warm-up)."""
+def _kernels(packages: tuple[str, ...]):
+    """(qualified name, numba Dispatcher) of every kernel defined in the imported modules of
+    ``packages``."""
     from numba.core.dispatcher import Dispatcher
 
-    found: dict[str, list[str]] = {}
     for name, module in list(sys.modules.items()):
         if module is None or not name.startswith(packages):
             continue
         for attr, value in list(vars(module).items()):
             if isinstance(value, Dispatcher) and value.__module__ == name:
-                misses = value.stats.cache_misses
-                if misses:
-                    found[f'{name}.{attr}'] = sorted(str(sig) for sig in misses)
-    return found
+                yield f'{name}.{attr}', value
+
+
+def compiled_here(packages: tuple[str, ...] = ('semantic_nav', 'object_boost')
+                  ) -> dict[str, list[str]]:
+    """{kernel: [signatures]} of the numba kernels of ``packages`` that this process compiled
+    instead of loading them from the cache (empty after a complete warm-up)."""
+    return {kernel: sorted(str(sig) for sig in dispatcher.stats.cache_misses)
+            for kernel, dispatcher in _kernels(packages) if dispatcher.stats.cache_misses}
+
+
+def kernel_signatures(packages: tuple[str, ...] = ('semantic_nav', 'object_boost')
+                      ) -> dict[str, frozenset[str]]:
+    """{kernel: signatures loaded or compiled in this process} of the numba kernels of
+    ``packages`` (for checking that a node's start-up warm-up covered a job: see
+    ``semantic_nav.mapping.warm``)."""
+    return {kernel: frozenset(str(sig) for sig in dispatcher.overloads)
+            for kernel, dispatcher in _kernels(packages)}
 
 
 def warm(log: Callable[[str], None] = print) -> float:

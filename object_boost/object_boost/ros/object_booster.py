@@ -63,7 +63,13 @@ from semantic_perception.ros.conversions import (
     rgb8_from_msg,
     stamp_to_ns,
 )
-from semantic_perception.ros.node_tools import NodeHealth, Param, declare_parameters, run_node
+from semantic_perception.ros.node_tools import (
+    NodeHealth,
+    Param,
+    declare_parameters,
+    run_node,
+    warm_up_failed,
+)
 
 NODE_NAME = 'object_booster'
 #: Errors that mean "this configuration cannot run": the node refuses to start.
@@ -196,8 +202,7 @@ class ObjectBoosterNode(Node):
             if self._annotated_boxes > 0:
                 annotate(image, found, self._annotated_boxes)
         except Exception as exc:
-            self.get_logger().warning(f'warm-up failed ({type(exc).__name__}: {exc}); the '
-                                      'first frame will be slower')
+            warm_up_failed(self, exc, 'the first frame will be slower')
             return
         self.warm_up_s = seconds
         self.get_logger().info(f'warmed up in {seconds:.2f} s: {len(found)} boxes of a '

@@ -13,7 +13,8 @@ odometry, so that loop closure searches, matches and re-renders run), takes a sn
 when rooms are segmented, segments its map once on a throwaway room worker.
 
 ``test/test_mapper_warm_up.py`` checks that after it another, longer drive through a fresh
-mapper loads no kernel signature and imports no module that the warm-up did not.
+mapper loads no kernel signature (``semantic_nav.warmup.kernel_signatures``) and imports no
+module that the warm-up did not.
 
 Pure core: no rclpy, no messages (the node converts the returned map once itself, so that the
 message conversions are warm too).
@@ -21,10 +22,9 @@ message conversions are warm too).
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,6 +40,10 @@ from semantic_nav.mapping.synthetic import (
     simulate_scan,
 )
 
+if TYPE_CHECKING:
+    from semantic_nav.rooms.worker import RoomResult
+    from semantic_nav.semantic_map import SemanticMap
+
 #: The warm-up world: a ring corridor (outer walls, m) with a lap (~30 m) longer than the
 #: default loop closure ``min_travel`` (10 m), driven this many laps at ``_STEP`` m per scan.
 _WIDTH, _HEIGHT, _CORRIDOR = 10.0, 7.0, 2.0
@@ -51,13 +55,13 @@ _PUBLISH_EVERY = 10
 @dataclass
 class WarmUp:
     """What :func:`warm_mapper` ran: ``scans`` mapped, ``seconds`` taken, the throwaway
-    mapper's final ``map`` (a SemanticMapper snapshot, for the caller's own conversions),
-    its ``rooms`` result (a RoomResult, or None without rooms) and ``loop_closures``."""
+    mapper's final ``map`` (its snapshot, for the caller's own conversions), its ``rooms``
+    result (None without rooms) and ``loop_closures``."""
 
     scans: int
     seconds: float
-    map: Any
-    rooms: Any
+    map: SemanticMap | None
+    rooms: RoomResult | None
     loop_closures: int
 
 
@@ -122,19 +126,3 @@ def _segment_once(mapper: SemanticMapper, smap, room_configs: tuple, timeout_s: 
         return worker.take()
     finally:
         worker.stop()
-
-
-def kernel_signatures(packages: tuple[str, ...] = ('semantic_nav', 'object_boost')
-                      ) -> dict[str, frozenset[str]]:
-    """{kernel: signatures loaded or compiled in this process} of the numba kernels of the
-    imported modules of ``packages`` (for checking that a warm-up covered a job)."""
-    from numba.core.dispatcher import Dispatcher
-
-    found: dict[str, frozenset[str]] = {}
-    for name, module in list(sys.modules.items()):
-        if module is None or not name.startswith(packages):
-            continue
-        for attr, value in list(vars(module).items()):
-            if isinstance(value, Dispatcher) and value.__module__ == name:
-                found[f'{name}.{attr}'] = frozenset(str(sig) for sig in value.overloads)
-    return found

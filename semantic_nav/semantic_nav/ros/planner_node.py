@@ -66,7 +66,6 @@ from __future__ import annotations
 
 import sys
 import time
-import traceback
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,6 +110,7 @@ from semantic_perception.ros.node_tools import (
     Param,
     declare_parameters,
     run_node,
+    warm_up_failed,
 )
 
 NODE_NAME = 'semantic_planner'
@@ -311,9 +311,8 @@ class SemanticPlannerNode(ManagedNode):
                 min_speed_percent=self.get_parameter('min_speed_percent').value,
                 to_node_map=to_node_map, labels=labels)
         except Exception as exc:
-            self.get_logger().warning(f'warm-up failed ({type(exc).__name__}: {exc}); the '
-                                      'first map and plans may stall the process while '
-                                      f'compiled code loads\n{traceback.format_exc()}')
+            warm_up_failed(self, exc, 'the first map and plans may stall the process while '
+                           'compiled code loads')
             return
         self.warmed_up = warm
         self.get_logger().info(f'warmed up in {warm.seconds:.1f} s: {warm.plans} plans')

@@ -46,6 +46,7 @@ the running node and its ``/tf`` broadcasts.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -109,6 +110,7 @@ from semantic_perception.ros.node_tools import (
     Param,
     declare_parameters,
     run_node,
+    warm_up_failed,
 )
 
 ODOM_SOURCES = ('auto', 'topic', 'tf')
@@ -161,10 +163,11 @@ PARAMS = (
           'map, at least', min=0.1, max=3600.0, read_only=True),
     Param('rooms_config_file', '', 'rooms.yaml to use ("" = the shipped config/rooms.yaml)',
           read_only=True),
-    Param('gil_switch_interval', 0.001, 'seconds a busy thread of this process may keep '
-          "Python's interpreter lock while another waits (sys.setswitchinterval, lowered to "
-          'this, never raised; Python\'s default 0.005): short keeps the map -> odom '
-          'broadcasts on time while the mapper works', min=0.0001, max=0.1, read_only=True),
+    Param('gil_switch_interval', 0.001, 'seconds a thread running Python code keeps the '
+          "interpreter lock while another thread of this process waits for it "
+          "(sys.setswitchinterval; Python's default 0.005): lowered to this while the node is "
+          'configured (never raised; restored on cleanup) so that the map -> odom broadcasts '
+          'stay on time while the mapper works', min=0.0001, max=0.1, read_only=True),
     Param('warm_up', True, 'on configure, map a short synthetic drive with a throwaway mapper '
           '(about a second) so that the first scan, loop closure, re-render and room '
           'segmentation do not stall the process and its /tf broadcasts while their compiled '
@@ -259,11 +262,10 @@ class SemanticMapperNode(ManagedNode):
         self.create_service(Empty, '~/clear', self._on_clear)
         self.create_timer(self.params['publish_period'], self.publish_map)
         self._configure_rooms(labels)
+        self.warmed_up = None
         if self.params['warm_up']:
             self._warm_up(config, labels)
-        # the broadcaster thread waits for the interpreter lock whenever the mapper runs
-        # Python code: up to the switch interval each time (see gil_switch_interval)
-        sys.setswitchinterval(min(sys.getswitchinterval(), self.params['gil_switch_interval']))
+        self._shorten_switch_interval()
         if self.params['publish_tf']:
             self.map_to_odom_tf = PeriodicTransform(
                 self, self.frames.map, self.frames.odom, self.params['tf_publish_period'],
@@ -287,6 +289,23 @@ class SemanticMapperNode(ManagedNode):
         self.room_worker = RoomWorker(config, label_config, on_error=self._on_room_error)
         self.create_timer(min(self.params['publish_period'], 1.0), self.publish_rooms)
 
+    def _shorten_switch_interval(self) -> None:
+        """Lower the interpreter's switch interval to ``gil_switch_interval`` while the node
+        is configured (the value before is restored on cleanup and destroy, if nothing else
+        changed it meanwhile). Why: the map -> odom broadcaster thread waits for the
+        interpreter lock whenever another thread runs Python code, up to the switch interval
+        each time (Python's default 5 ms, a tenth of the default broadcast period)."""
+        before = sys.getswitchinterval()
+        wanted = min(before, self.params['gil_switch_interval'])
+        sys.setswitchinterval(wanted)
+        # read back: the interpreter stores it in microseconds
+        self._switch_interval = (before, sys.getswitchinterval())
+
+    def _restore_switch_interval(self) -> None:
+        saved, self._switch_interval = getattr(self, '_switch_interval', None), None
+        if saved is not None and sys.getswitchinterval() == saved[1]:
+            sys.setswitchinterval(saved[0])
+
     def _warm_up(self, config, labels) -> None:
         """:func:`semantic_nav.mapping.warm.warm_mapper` with this node's configuration, and
         the map messages built once from its map (not published). A failure is logged and
@@ -304,11 +323,10 @@ class SemanticMapperNode(ManagedNode):
                 room_array_msg(warm.rooms.layer, warm.map.stamp_ns)
                 room_markers(warm.rooms.layer, self._colours, warm.map.stamp_ns)
         except Exception as exc:
-            self.get_logger().warning(f'warm-up failed ({type(exc).__name__}: {exc}); the '
-                                      'first scans may stall the process while compiled code '
-                                      f'loads\n{traceback.format_exc()}')
+            warm_up_failed(self, exc, 'the first scans may stall the process while compiled '
+                           'code loads')
             return
-        self.warmed_up = warm
+        self.warmed_up = dataclasses.replace(warm, map=None, rooms=None)   # not kept
         self.get_logger().info(
             f'warmed up in {warm.seconds:.1f} s: {warm.scans} synthetic scans, '
             f'{warm.loop_closures} loop closures' + (', rooms' if warm.rooms else ''))
@@ -350,11 +368,13 @@ class SemanticMapperNode(ManagedNode):
         self.map_to_odom_tf = None
         self.tf_listener.destroy()
         self.mapper = None
+        self._restore_switch_interval()
 
     def destroy_node(self) -> None:
         self._stop_rooms()
         if self.map_to_odom_tf is not None:
             self.map_to_odom_tf.stop()
+        self._restore_switch_interval()
         super().destroy_node()
 
     # -- inputs ------------------------------------------------------------------------------

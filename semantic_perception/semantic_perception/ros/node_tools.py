@@ -289,6 +289,16 @@ class ManagedNode(LifecycleNode):
 HELP_FLAGS = ('-h', '--help')
 
 
+def warm_up_failed(node: Node, exc: Exception, consequence: str) -> None:
+    """Log a failed start-up warm-up as a warning naming the exception, what it costs
+    (``consequence``, e.g. 'the first frame will be slower') and the traceback: the node
+    starts anyway (a warm-up is an optimisation, never a reason not to run)."""
+    import traceback
+
+    node.get_logger().warning(f'warm-up failed ({type(exc).__name__}: {exc}); {consequence}'
+                              f'\n{traceback.format_exc()}')
+
+
 def wants_help(args: Sequence[str] | None) -> bool:
     """True when ``-h``/``--help`` comes before any ``--ros-args`` (``sys.argv`` if None)."""
     import sys

@@ -49,7 +49,13 @@ from semantic_perception.ros.conversions import (
     rgb8_from_msg,
     stamp_to_ns,
 )
-from semantic_perception.ros.node_tools import NodeHealth, Param, declare_parameters, run_node
+from semantic_perception.ros.node_tools import (
+    NodeHealth,
+    Param,
+    declare_parameters,
+    run_node,
+    warm_up_failed,
+)
 
 NODE_NAME = 'place_categorizer'
 IMAGE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -172,8 +178,7 @@ class PlaceCategorizerNode(Node):
                 self.warm_up_s = self.categorizer.warm_up()
                 log.info(f'warmed up in {self.warm_up_s:.2f} s (one synthetic frame)')
             except Exception as exc:  # the node still starts; its first frame is slower
-                log.warning(f'warm-up failed ({type(exc).__name__}: {exc}); the first frame '
-                            'will be slower')
+                warm_up_failed(self, exc, 'the first frame will be slower')
 
         self.posterior_pub = self.create_publisher(PLACE_POSTERIOR_MSG, 'place_posterior', 10)
         self.label_pub = self.create_publisher(String, 'place_label', 10)
