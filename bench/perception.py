@@ -11,7 +11,9 @@ see docs/perception.md):
     light layers of a single image not confined to one thread),
     ``torch.jit.freeze``, ``torch.jit.optimize_for_inference`` (oneDNN), one thread;
   * the same network with other OpenMP wait policies (ACTIVE; libgomp's bounded spin before
-    sleeping), each in a separate process (the policy is fixed when torch loads);
+    sleeping), each in a separate process (the policy is fixed when torch loads), frames back
+    to back and paced as the node paces its camera (``max_rate_hz``: the cores idle between
+    frames);
   * the faster, inexact mode (``precision: bfloat16``): its speed and its measured deviation from
     float32 in this run (probabilities, fc7, top-1 agreement) on preprocessed synthetic images;
   * classification end to end from 640x480 RGB frames (reference recipe of the family, and the
@@ -22,7 +24,9 @@ see docs/perception.md):
   * Bayes filter update for 220 classes [ms] (baseline: the dense-matrix transition);
   * loading a full-size .caffemodel (230 MB) and building the network [s];
   * context: the memory bandwidth the machine gets during the run and fc6 alone for one image
-    (the single-image forward is bound by streaming fc6-fc8's weights, so it follows them).
+    (the single-image forward is bound by streaming fc6-fc8's weights, so it follows them),
+    and one core's float32 arithmetic at the start and after the float32 rows (on a shared
+    virtual machine it changes too, and every layer with it).
 """
 
 from __future__ import annotations
@@ -292,10 +296,16 @@ with torch.inference_mode():
         m(x1)
     for _ in range(int(os.environ['BENCH_REPEAT'])):
         s = time.perf_counter(); m(x1); ts.append(time.perf_counter() - s)
+    # paced as the node paces its camera (max_rate_hz): the cores idle between frames
+    tp = []
+    for _ in range(int(os.environ['BENCH_REPEAT'])):
+        time.sleep(float(os.environ['BENCH_PERIOD']))
+        s = time.perf_counter(); m(x1); tp.append(time.perf_counter() - s)
     m(xb)
     for _ in range(3):
         s = time.perf_counter(); m(xb); tb.append(time.perf_counter() - s)
 print(json.dumps({'single_ms': float(np.median(ts)) * 1e3, 'best_ms': min(ts) * 1e3,
+                  'paced_ms': float(np.median(tp)) * 1e3, 'paced_best_ms': min(tp) * 1e3,
                   'batch_ips': 32 / float(np.median(tb))}))
 """
 
@@ -306,8 +316,12 @@ def bench_wait_policy(bench: Bench, repeat: int) -> None:
     policies = [('PASSIVE (shipped)', {'OMP_WAIT_POLICY': 'PASSIVE'}),
                 ('ACTIVE (spinning)', {'OMP_WAIT_POLICY': 'ACTIVE'}),
                 ('spin 10k then sleep', {'GOMP_SPINCOUNT': '10000'})]
+    from semantic_perception.perception_config import load_perception_config
+    rate = load_perception_config().node.max_rate_hz
+    period = 1.0 / rate if rate > 0 else 0.1
     for label, extra in policies:
-        env = dict(os.environ, BENCH_THREADS=str(_cores()), BENCH_REPEAT=str(repeat * 4))
+        env = dict(os.environ, BENCH_THREADS=str(_cores()), BENCH_REPEAT=str(repeat * 4),
+                   BENCH_PERIOD=str(period))
         env.pop('OMP_WAIT_POLICY', None)
         env.pop('GOMP_SPINCOUNT', None)
         env.update(extra)
@@ -315,7 +329,10 @@ def bench_wait_policy(bench: Bench, repeat: int) -> None:
                              capture_output=True, text=True, timeout=600, check=True)
         res = json.loads(out.stdout.strip().splitlines()[-1])
         bench.add(f'float32 forward 1x227x227, OMP wait {label}', res['single_ms'], 'ms',
-                  note=f'best {res["best_ms"]:.1f} ms; own process')
+                  note=f'best {res["best_ms"]:.1f} ms; own process, frames back to back')
+        bench.add(f'  the same, one frame every {period * 1e3:.0f} ms', res['paced_ms'], 'ms',
+                  note=f'best {res["paced_best_ms"]:.1f} ms; the node\'s default pace '
+                  f'(max_rate_hz {rate:g}): the cores idle between frames')
         bench.add(f'float32 batched throughput, OMP wait {label}', res['batch_ips'],
                   'images/s', note='network only, batch 32')
 
@@ -458,6 +475,26 @@ def bench_memory(bench: Bench) -> None:
               note=f'{w.numel() * 4 / fc6 / 1e9:.1f} GB/s of weights')
 
 
+def bench_compute(bench: Bench, when: str) -> None:
+    """The host's state, part two: one core's float32 arithmetic on data in its cache. On a
+    shared virtual machine it varies too (another tenant on the same physical core), and
+    every layer of a forward pass slows down with it, the single-threaded light layers
+    included; measured at the start and again after the float32 rows."""
+    import torch
+    a = torch.randn(512, 512)
+    b = torch.randn(512, 512)
+    out = torch.empty(512, 512)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with torch.inference_mode():
+            seconds = time_call(lambda: torch.mm(a, b, out=out), number=50)
+    finally:
+        torch.set_num_threads(threads)
+    bench.add(f'context: one core\'s float32 compute, {when}', 2 * 512 ** 3 / seconds / 1e9,
+              'GFLOP/s', note='512x512 matrix product on one thread, in cache')
+
+
 def main() -> int:
     bench = Bench('perception', __doc__)
     # first, so that it sets OMP_WAIT_POLICY before torch loads (as the node and CLI do)
@@ -467,7 +504,9 @@ def main() -> int:
     repeat = 3 if bench.quick else 7
     load_before = os.getloadavg()[0]
     bench_memory(bench)
+    bench_compute(bench, 'at the start')
     shared = bench_float32_techniques(bench, repeat, bench.quick)
+    bench_compute(bench, 'after the float32 rows')
     bench_models(bench, repeat, shared)
     bench_wait_policy(bench, repeat)
     bench_forests(bench, bench.quick)
