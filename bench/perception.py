@@ -26,7 +26,7 @@ see docs/perception.md):
   * context: the memory bandwidth the machine gets during the run and fc6 alone for one image
     (the single-image forward is bound by streaming fc6-fc8's weights, so it follows them),
     and one core's float32 arithmetic at the start and after the float32 rows (on a shared
-    virtual machine it changes too, and every layer with it).
+    virtual machine it can change too).
 """
 
 from __future__ import annotations
@@ -476,10 +476,10 @@ def bench_memory(bench: Bench) -> None:
 
 
 def bench_compute(bench: Bench, when: str) -> None:
-    """The host's state, part two: one core's float32 arithmetic on data in its cache. On a
-    shared virtual machine it varies too (another tenant on the same physical core), and
-    every layer of a forward pass slows down with it, the single-threaded light layers
-    included; measured at the start and again after the float32 rows."""
+    """The host's state, part two: one core's float32 arithmetic on data in its cache,
+    measured at the start and again after the float32 rows. On a shared virtual machine it
+    can vary too (another tenant on the same physical core); beside the bandwidth rows it
+    tells a host that computes slowly from one whose memory or scheduling is slow."""
     import torch
     a = torch.randn(512, 512)
     b = torch.randn(512, 512)
