@@ -20,8 +20,7 @@ PACKAGES := semantic_perception semantic_nav object_boost
 PKG_FILES := $(foreach p,$(PACKAGES),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
 WARM_STAMP := $(VENV)/.warm-kernels
 # the modules with numba kernels: an edit recompiles them at the next setup, not in a demo
-KERNEL_FILES := $(shell grep -rl --include='*.py' numba semantic_nav/semantic_nav object_boost/object_boost \
-	semantic_perception/semantic_perception)
+KERNEL_FILES := $(shell grep -rl --include='*.py' numba semantic_nav/semantic_nav object_boost/object_boost)
 
 .PHONY: setup test lint demo bench clean
 

@@ -11,12 +11,9 @@ see docs/perception.md):
     light layers of a single image not confined to one thread),
     ``torch.jit.freeze``, ``torch.jit.optimize_for_inference`` (oneDNN), one thread;
   * the same network with other OpenMP wait policies (ACTIVE; libgomp's bounded spin before
-    sleeping) and without keeping the cores awake during a pass (``keep_cores_awake``, on by
-    default on a virtual machine), each in a separate process (the policy is fixed when torch
-    loads; in throwaway probes, alternating with and without keeping the cores awake in one
-    process hid the difference),
-    frames back to back and paced as the node paces its camera (``max_rate_hz``: the cores
-    idle between frames), with the process's CPU time per paced frame;
+    sleeping), each in a separate process (the policy is fixed when torch loads), frames back
+    to back and paced as the node paces its camera (``max_rate_hz``: the cores idle between
+    frames);
   * the faster, inexact mode (``precision: bfloat16``): its speed and its measured deviation from
     float32 in this run (probabilities, fc7, top-1 agreement) on preprocessed synthetic images;
   * classification end to end from 640x480 RGB frames (reference recipe of the family, and the
@@ -180,7 +177,6 @@ def bench_float32_techniques(bench: Bench, repeat: int, quick: bool) -> dict:
     import torch
 
     from semantic_perception.network.architectures import build_caffe_chain
-    from semantic_perception.network.awake import wanted
     from semantic_perception.network.synthetic import random_caffenet
 
     net = random_caffenet(205, seed=0)
@@ -250,12 +246,10 @@ def bench_float32_techniques(bench: Bench, repeat: int, quick: bool) -> dict:
         results[label] = median(ours_t)
         base_all += base_t
         shipped = label.endswith('(shipped float32 path)')
-        kept = ('; cores kept awake (a virtual machine)' if wanted('auto') else
-                '; cores not kept awake (bare metal)') if shipped else ''
         bench.add(f'float32 forward 1x227x227: {label}', median(ours_t) * 1e3, 'ms',
                   target='<= 20' if shipped else '',
                   note=f'{median(base_t) / median(ours_t):.2f}x plain eager (paired, '
-                  f'{median(base_t) * 1e3:.1f} ms); best {min(ours_t) * 1e3:.1f} ms{kept}')
+                  f'{median(base_t) * 1e3:.1f} ms); best {min(ours_t) * 1e3:.1f} ms')
     if not quick:
         t1, base_t = paired(one_thread(lambda: inference(ours, x1c)),
                             lambda: no_grad(naive, x1), repeat * 2)
@@ -294,7 +288,6 @@ from semantic_perception.network.architectures import build_caffe_chain
 from semantic_perception.network.synthetic import random_caffenet
 torch.set_num_threads(int(os.environ['BENCH_THREADS']))
 m = build_caffe_chain(random_caffenet(205, seed=0)).to(memory_format=torch.channels_last)
-m.keep_cores_awake = os.environ['BENCH_KEEP_AWAKE']
 x1 = (torch.randn(1, 3, 227, 227) * 50).contiguous(memory_format=torch.channels_last)
 xb = (torch.randn(32, 3, 227, 227) * 50).contiguous(memory_format=torch.channels_last)
 ts, tb = [], []
@@ -304,17 +297,15 @@ with torch.inference_mode():
     for _ in range(int(os.environ['BENCH_REPEAT'])):
         s = time.perf_counter(); m(x1); ts.append(time.perf_counter() - s)
     # paced as the node paces its camera (max_rate_hz): the cores idle between frames
-    tp, cpu = [], []
+    tp = []
     for _ in range(int(os.environ['BENCH_REPEAT'])):
         time.sleep(float(os.environ['BENCH_PERIOD']))
-        c = time.process_time(); s = time.perf_counter(); m(x1)
-        tp.append(time.perf_counter() - s); cpu.append(time.process_time() - c)
+        s = time.perf_counter(); m(x1); tp.append(time.perf_counter() - s)
     m(xb)
     for _ in range(3):
         s = time.perf_counter(); m(xb); tb.append(time.perf_counter() - s)
 print(json.dumps({'single_ms': float(np.median(ts)) * 1e3, 'best_ms': min(ts) * 1e3,
                   'paced_ms': float(np.median(tp)) * 1e3, 'paced_best_ms': min(tp) * 1e3,
-                  'paced_cpu_ms': float(np.median(cpu)) * 1e3,
                   'batch_ips': 32 / float(np.median(tb))}))
 """
 
@@ -322,19 +313,15 @@ print(json.dumps({'single_ms': float(np.median(ts)) * 1e3, 'best_ms': min(ts) * 
 def bench_wait_policy(bench: Bench, repeat: int) -> None:
     """The float32 network with other OpenMP wait policies, each in a separate process (the
     policy is fixed when torch loads), next to PASSIVE in a process of its own."""
-    from semantic_perception.network.awake import wanted
-    kept = 'cores kept awake' if wanted('auto') else 'cores not kept awake (bare metal)'
-    policies = [(f'PASSIVE (shipped: {kept})', {'OMP_WAIT_POLICY': 'PASSIVE'}),
-                ('PASSIVE, cores never kept awake',
-                 {'OMP_WAIT_POLICY': 'PASSIVE', 'BENCH_KEEP_AWAKE': 'never'}),
-                ('ACTIVE (spinning)', {'OMP_WAIT_POLICY': 'ACTIVE', 'BENCH_KEEP_AWAKE': 'never'}),
-                ('spin 10k then sleep', {'GOMP_SPINCOUNT': '10000', 'BENCH_KEEP_AWAKE': 'never'})]
+    policies = [('PASSIVE (shipped)', {'OMP_WAIT_POLICY': 'PASSIVE'}),
+                ('ACTIVE (spinning)', {'OMP_WAIT_POLICY': 'ACTIVE'}),
+                ('spin 10k then sleep', {'GOMP_SPINCOUNT': '10000'})]
     from semantic_perception.perception_config import load_perception_config
     rate = load_perception_config().node.max_rate_hz
     period = 1.0 / rate if rate > 0 else 0.1
     for label, extra in policies:
         env = dict(os.environ, BENCH_THREADS=str(_cores()), BENCH_REPEAT=str(repeat * 4),
-                   BENCH_PERIOD=str(period), BENCH_KEEP_AWAKE='auto')
+                   BENCH_PERIOD=str(period))
         env.pop('OMP_WAIT_POLICY', None)
         env.pop('GOMP_SPINCOUNT', None)
         env.update(extra)
@@ -344,9 +331,8 @@ def bench_wait_policy(bench: Bench, repeat: int) -> None:
         bench.add(f'float32 forward 1x227x227, OMP wait {label}', res['single_ms'], 'ms',
                   note=f'best {res["best_ms"]:.1f} ms; own process, frames back to back')
         bench.add(f'  the same, one frame every {period * 1e3:.0f} ms', res['paced_ms'], 'ms',
-                  note=f'best {res["paced_best_ms"]:.1f} ms, CPU {res["paced_cpu_ms"]:.1f} ms '
-                  f'per frame; the node\'s default pace (max_rate_hz {rate:g}): the cores idle '
-                  'between frames')
+                  note=f'best {res["paced_best_ms"]:.1f} ms; the node\'s default pace '
+                  f'(max_rate_hz {rate:g}): the cores idle between frames')
         bench.add(f'float32 batched throughput, OMP wait {label}', res['batch_ips'],
                   'images/s', note='network only, batch 32')
 

@@ -20,9 +20,6 @@ network:
                               # deviates from float32, bench/perception.py prints by how
                               # much) | auto (bfloat16 where the CPU computes it natively)
   threads: 0                  # torch intra-op threads; 0 = all cores available
-  keep_cores_awake: auto      # auto (on a virtual machine) | always | never: idle-priority
-                              # helper threads keep the cores from halting during a
-                              # forward pass (docs/perception.md, Threads)
   batch_size: 32              # images per forward pass for offline classification
 
 preprocessing:

@@ -5,8 +5,7 @@
 instead of compiling it (10-60 s of CPU cold). The kernels are reached through the public code
 paths the real jobs take -- a short drive of the demo world replayed through the whole stack
 (mapping, scan matching, loop closure, map rendering, plans), laser odometry on the same bag,
-planner queries by pose and by label, the object boost's proposals, the perception network's
-core keeper -- so numba caches exactly
+planner queries by pose and by label, the object boost's proposals -- so numba caches exactly
 the type signatures those jobs use (a kernel called with other argument types would compile
 again; ``--check`` lists what a run compiled instead of loading).
 
@@ -84,18 +83,11 @@ def _crop_recipes(image) -> None:
         prepare_crop(crop, spec, 'torchvision')
 
 
-def _core_keeper() -> None:
-    """The perception network's core-keeper loop (semantic_perception.network.awake)."""
-    from semantic_perception.network import awake_kernel
-    awake_kernel.load()
-
-
 STEPS: dict[str, Callable[..., None]] = {
     'replay of a short demo drive (mapping, loop closure, rendering, plans, laser odometry)':
         _replay_demo,
     'planner queries (pose and label goals)': lambda work, log: _plans(),
     'object proposals and crop recipes': lambda work, log: _proposals(),
-    'the perception network\'s core keeper': lambda work, log: _core_keeper(),
 }
 
 
@@ -112,8 +104,7 @@ def _kernels(packages: tuple[str, ...]):
                 yield f'{name}.{attr}', value
 
 
-def compiled_here(packages: tuple[str, ...] = ('semantic_nav', 'object_boost',
-                                                'semantic_perception')
+def compiled_here(packages: tuple[str, ...] = ('semantic_nav', 'object_boost')
                   ) -> dict[str, list[str]]:
     """{kernel: [signatures]} of the numba kernels of ``packages`` that this process compiled
     instead of loading them from the cache (empty after a complete warm-up)."""

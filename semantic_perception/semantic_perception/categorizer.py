@@ -201,8 +201,7 @@ def load_model(cfg: NetworkConfig) -> NetworkModel:
         cfg.weights, prototxt=cfg.prototxt or None,
         mean=cfg.mean if cfg.mean else cfg.mean_values, mean_mode=cfg.mean_mode,
         categories=cfg.categories or None, architecture=cfg.architecture, device=cfg.device,
-        precision=cfg.precision, threads=cfg.threads or None, vocabulary=cfg.vocabulary,
-        keep_cores_awake=cfg.keep_cores_awake)
+        precision=cfg.precision, threads=cfg.threads or None, vocabulary=cfg.vocabulary)
 
 
 def load_domain(cfg: DomainConfig) -> LabelSet:

@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from semantic_perception.perception_config import KEEP_AWAKE_MODES, MODES, PRECISIONS
+from semantic_perception.perception_config import MODES, PRECISIONS
 
 
 class PerceptionCliError(Exception):
@@ -44,9 +44,6 @@ def _add_network_options(p: argparse.ArgumentParser) -> None:
     g.add_argument('--precision', choices=PRECISIONS,
                    help='float32 (exact, default) | bfloat16 | auto (bfloat16 where native)')
     g.add_argument('--threads', type=int, help='torch threads (0 = all cores)')
-    g.add_argument('--keep-cores-awake', choices=KEEP_AWAKE_MODES,
-                   help='auto (on a virtual machine) | always | never: keep the cores from '
-                   'halting during a forward pass (results unchanged)')
     g.add_argument('--batch-size', type=int, help='images per forward pass')
     g.add_argument('--mode', choices=MODES,
                    help="preprocessing recipe (default auto: the weight family's reference)")
@@ -61,7 +58,6 @@ def _config(args: argparse.Namespace):
         'weights': args.weights, 'prototxt': args.prototxt, 'mean': args.mean,
         'categories': args.categories, 'architecture': args.architecture,
         'device': args.device, 'precision': args.precision, 'threads': args.threads,
-        'keep_cores_awake': args.keep_cores_awake,
         'batch_size': args.batch_size}.items() if v is not None}
     if net.get('batch_size', 1) < 1:
         raise PerceptionCliError('--batch-size must be >= 1')

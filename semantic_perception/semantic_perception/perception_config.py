@@ -21,8 +21,6 @@ from semantic_perception.common.config import (
 # semantic_perception.network re-exports them.
 ARCHITECTURES = ('auto', 'caffe', 'torchvision_alexnet')
 PRECISIONS = ('auto', 'float32', 'bfloat16')
-#: ``network.keep_cores_awake`` (semantic_perception.network.awake)
-KEEP_AWAKE_MODES = ('auto', 'always', 'never')
 #: ``auto`` = the weight family's reference recipe; then the reference recipes; then the
 #: paper's ``squeeze`` and the project's variants (semantic_perception.network.preprocessing).
 MODES = ('auto', 'places365_csail', 'torchvision', 'caffe', 'caffe_10crop', 'squeeze',
@@ -44,7 +42,6 @@ class NetworkConfig:
     device: str = 'cpu'
     precision: str = 'float32'
     threads: int = 0
-    keep_cores_awake: str = 'auto'
     batch_size: int = 32
 
 
@@ -109,8 +106,6 @@ def _network(node: ConfigNode) -> NetworkConfig:
         device=node.get_str('device', d.device, pattern=r'cpu|cuda(:\d+)?'),
         precision=node.get_str('precision', d.precision, choices=PRECISIONS),
         threads=node.get_int('threads', d.threads, min=0, max=1024),
-        keep_cores_awake=node.get_str('keep_cores_awake', d.keep_cores_awake,
-                                      choices=KEEP_AWAKE_MODES),
         batch_size=node.get_int('batch_size', d.batch_size, min=1, max=4096),
     )
 

@@ -17,10 +17,7 @@ Inference-only speed-ups (float32 outputs equal to float rounding):
     cores, those wake-ups rather than the arithmetic dominate a single-image forward pass
     (``bench/perception.py``);
   * fully connected layers of a batch of 8 or more images run as oneDNN's matrix product
-    (:class:`Linear`) on the same weights;
-  * on a virtual machine the process's cores are kept awake for the length of a pass
-    (``keep_cores_awake``, :mod:`semantic_perception.network.awake`): idle-priority helper
-    threads that compute nothing.
+    (:class:`Linear`) on the same weights.
 """
 
 from __future__ import annotations
@@ -33,7 +30,6 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from semantic_perception.network.awake import cores_awake
 from semantic_perception.network.caffe_io import CaffeLayer, CaffeNet
 from semantic_perception.network.errors import ModelFileError
 from semantic_perception.network.threads import local_threads_supported, set_local_threads
@@ -270,14 +266,7 @@ class CaffeChainNet(nn.Module):
         self.input_size = input_size
         self.feature_name = feature_name
 
-    #: ``network.keep_cores_awake`` (:mod:`semantic_perception.network.awake`)
-    keep_cores_awake = 'auto'
-
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        with cores_awake(x, self.keep_cores_awake):
-            return self._forward(x)
-
-    def _forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         features = None
         light = LightOnOneThread(x)
         for i, module in enumerate(self.body):
@@ -329,14 +318,7 @@ class TorchvisionAlexNet(nn.Module):
         self.input_size = (224, 224)
         self.feature_name = 'fc7'
 
-    #: ``network.keep_cores_awake`` (:mod:`semantic_perception.network.awake`)
-    keep_cores_awake = 'auto'
-
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        with cores_awake(x, self.keep_cores_awake):
-            return self._forward(x)
-
-    def _forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         f, c = self.features, self.classifier
         light = LightOnOneThread(x)
         x = light.run(f[2], f[0](x), False)  # conv1 + relu1 (one operation), pool1

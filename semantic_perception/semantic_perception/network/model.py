@@ -29,7 +29,6 @@ from semantic_perception.categories import (
     shipped_categories,
 )
 from semantic_perception.network.architectures import CaffeChainNet, build_caffe_chain
-from semantic_perception.network.awake import wanted as wanted_awake
 from semantic_perception.network.caffe_io import (
     attach_weights,
     read_caffemodel,
@@ -251,8 +250,7 @@ def load_network(weights: str | os.PathLike, *, prototxt: str | os.PathLike | No
                  architecture: str = 'auto', input_size: tuple[int, int] | None = None,
                  device: str = 'cpu', precision: str = 'float32',
                  threads: int | None = None, vocabulary: str | None = 'auto',
-                 feature_blob: str | None = None,
-                 keep_cores_awake: str = 'auto') -> NetworkModel:
+                 feature_blob: str | None = None) -> NetworkModel:
     """Load a Places / ImageNet AlexNet from the files users have.
 
     Args:
@@ -278,16 +276,12 @@ def load_network(weights: str | os.PathLike, *, prototxt: str | os.PathLike | No
             default of threads that have not used torch yet); None leaves torch's default.
         vocabulary: ``auto`` detects ``places205``/``places365`` from the category names.
         feature_blob: Caffe blob used as the feature (default ``fc7``).
-        keep_cores_awake: ``auto`` (on a virtual machine), ``always`` or ``never``: keep the
-            process's cores from halting during a forward pass
-            (:mod:`semantic_perception.network.awake`; results unchanged).
     """
     if architecture not in ARCHITECTURES:
         raise ValueError(f'architecture must be one of {", ".join(ARCHITECTURES)}')
     if mean_mode not in MEAN_MODES:
         raise ValueError(f'mean_mode must be one of {", ".join(MEAN_MODES)}')
     device = _check_device(device)
-    wanted_awake(keep_cores_awake)   # a bad value fails before the weights are read
     if threads is not None and threads > 0:
         torch.set_num_threads(int(threads))
     path = Path(weights)
@@ -313,6 +307,5 @@ def load_network(weights: str | os.PathLike, *, prototxt: str | os.PathLike | No
     cats = _categories(categories, num_classes)
     if vocabulary == 'auto':
         vocabulary = detect_vocabulary(cats)
-    network.keep_cores_awake = keep_cores_awake
     return NetworkModel(network, spec, cats, str(path), file_format, device, precision,
                         vocabulary)

@@ -34,7 +34,6 @@ from semantic_perception.network.errors import ModelFileError
 from semantic_perception.overlay import draw_overlay
 from semantic_perception.perception_config import (
     ARCHITECTURES,
-    KEEP_AWAKE_MODES,
     MEAN_MODES,
     MODES,
     PRECISIONS,
@@ -95,10 +94,6 @@ def _params(cfg: PerceptionConfig) -> list[Param]:
               'docs/perception.md) or auto (bfloat16 where the CPU computes it natively)',
               choices=PRECISIONS, **ro),
         Param('threads', n.threads, 'Torch threads (0: all cores)', min=0, max=1024, **ro),
-        Param('keep_cores_awake', n.keep_cores_awake, 'auto (on a virtual machine), always '
-              'or never: idle-priority helper threads keep the cores from halting during a '
-              'forward pass (results unchanged; docs/perception.md)',
-              choices=KEEP_AWAKE_MODES, **ro),
         Param('preprocessing_mode', cfg.mode, "auto (the weight family's reference recipe), "
               'places365_csail, torchvision, caffe, caffe_10crop, squeeze (the paper), '
               'center_crop or tiles', choices=MODES, **ro),
@@ -139,8 +134,7 @@ def config_from_parameters(base: PerceptionConfig, v: dict) -> PerceptionConfig:
         base.network, weights=v['weights'], architecture=v['architecture'],
         prototxt=v['prototxt'], mean=v['mean'], mean_values=tuple(v['mean_values']),
         mean_mode=v['mean_mode'], categories=v['categories'], vocabulary=v['vocabulary'],
-        device=v['device'], precision=v['precision'], threads=v['threads'],
-        keep_cores_awake=v['keep_cores_awake'])
+        device=v['device'], precision=v['precision'], threads=v['threads'])
     return dataclasses.replace(
         base, network=network, mode=v['preprocessing_mode'],
         domain=dataclasses.replace(base.domain, places_config=v['places_config'],
