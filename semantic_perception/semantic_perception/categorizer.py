@@ -163,10 +163,11 @@ class PlaceCategorizer:
 
     def warm_up(self, height: int = 480, width: int = 640) -> float:
         """One synthetic (height, width) RGB frame through the network, the forests and the
-        likelihood, the filter untouched; returns the seconds it took. Why: the first
-        forward pass of a process also creates the backend's kernels (oneDNN primitives,
-        prepacked weights) and is several times slower than the next ones; a node pays that at
-        start-up instead of on its first camera frame."""
+        likelihood, the filter untouched; returns the seconds it took. Why: the network's own
+        kernels are created when the model loads (:class:`NetworkModel`'s probe pass), but a
+        camera frame's first trip also prepares an image of the camera's size (the recipe's
+        resize and its thread pool), queries the forests and evaluates the likelihood for the
+        first time; a node pays that at start-up instead of on its first camera frame."""
         start = time.perf_counter()
         yy, xx = np.mgrid[0:height, 0:width]
         frame = np.stack([(xx * 255 // max(width - 1, 1)), (yy * 255 // max(height - 1, 1)),

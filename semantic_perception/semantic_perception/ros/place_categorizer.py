@@ -122,9 +122,10 @@ def _params(cfg: PerceptionConfig) -> list[Param]:
               'classes drawn on the image', **ro),
         Param('overlay_top_k', nd.overlay_top_k, 'Classes drawn on the overlay', min=1,
               max=20, **ro),
-        Param('warm_up', True, 'At start-up, classify one synthetic frame (the filter '
-              'untouched): the first forward pass of a process, several times slower, is not '
-              'paid on the first camera frame', **ro),
+        Param('warm_up', True, 'At start-up, classify one synthetic 640x480 frame (the '
+              'filter untouched): the first frame\'s preprocessing, forest queries and '
+              'likelihood are not paid on the first camera frame (the network itself is warmed '
+              'when it loads)', **ro),
     ]
 
 
