@@ -275,3 +275,51 @@ def test_configure_warms_up_a_throwaway_mapper(ros_context, monkeypatch):
         assert len(runs) == 1 and node.active
     finally:
         node.destroy_node()
+
+
+@pytest.mark.parametrize('depth, expected', [(None, 15), (5, 5)])
+def test_scans_wait_in_the_queue_while_the_node_is_busy(ros_context, depth, expected):
+    """15 scans arrive while the executor does not spin (a loop closure, a re-render): with
+    the default ``scan_queue_depth`` (20) the node maps all of them afterwards; with the
+    sensor-data QoS's own depth of 5 it keeps only the newest 5."""
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import LaserScan
+
+    from semantic_nav.ros.mapping_conversions import odometry_to_msg, scan_to_msg
+    from semantic_nav.ros.semantic_mapper import SemanticMapperNode
+
+    overrides = [Parameter('domain', value='office'), Parameter('rooms', value=False),
+                 Parameter('warm_up', value=False),
+                 Parameter('laser_mount_source', value='config')]
+    if depth is not None:
+        overrides.append(Parameter('scan_queue_depth', value=depth))
+    node = SemanticMapperNode(context=ros_context, parameter_overrides=overrides)
+    robot = Node('robot', context=ros_context)
+    # what a laser driver publishes with: sensor-data QoS
+    scan_pub = robot.create_publisher(LaserScan, 'scan', qos_profile_sensor_data)
+    odom_pub = robot.create_publisher(Odometry, 'odom', 50)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    executor.add_node(robot)
+    world = syn.corridor_loop_world()
+    path = syn.loop_path(laps=0.15, step=0.1)[:15]
+    try:
+        assert spin_until(executor, lambda: scan_pub.get_subscription_count() > 0
+                          and odom_pub.get_subscription_count() > 0)
+        drive = list(synthetic_drive(world, path, OFFICE.names))
+        for _, t, pose, _, _ in drive:
+            odom_pub.publish(odometry_to_msg(t, pose))
+        for _, _, _, scan, _ in drive:          # the executor is not spinning meanwhile
+            scan_pub.publish(scan_to_msg(scan))
+        spin_until(executor, lambda: node.health.counts['scan'] >= 15
+                   and node.health.counts['odom'] >= 15, timeout_s=3.0)
+        assert node.health.counts['scan'] == expected, dict(node.health.counts)
+        assert node.health.counts['odom'] == 15
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        robot.destroy_node()

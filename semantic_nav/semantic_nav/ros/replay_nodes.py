@@ -211,8 +211,9 @@ def _play(bag, out: Path, config: ReplayConfig, rate: float, domain: int, settle
                          f'rejected {dict(sorted(mapper.health.rejected.items()))}')
             got, sent = mapper.health.counts['scan'], by_role['scan']
             if got < sent:
-                lines.append(f'the mapper processed {got} of {sent} scans: the sensor-data QoS '
-                             'drops scans while the node is busy (lower --rate)')
+                lines.append(f'the mapper processed {got} of {sent} scans: scans beyond its '
+                             'scan_queue_depth are dropped while the node is busy (lower '
+                             '--rate)')
             if labels:
                 lines.append(f'place_label messages: {len(labels)} (last {labels[-1]!r})')
             if robot_poses and isinstance(config.plans.goal, str):

@@ -3,7 +3,8 @@ posteriors (and optional localizer poses) in; the layered semantic map on a pose
 map → odom on ``/tf`` out.
 
 Subscribes
-  ``scan`` (sensor_msgs/LaserScan, sensor QoS), ``odom`` (nav_msgs/Odometry),
+  ``scan`` (sensor_msgs/LaserScan, sensor QoS with ``scan_queue_depth``), ``odom``
+  (nav_msgs/Odometry),
   ``place_posterior`` (semantic_nav_msgs/PlacePosterior; older sensor_msgs/JointState
   posteriors are read by the replay), ``pose`` (geometry_msgs/PoseWithCovarianceStamped; used
   when ``pose_graph.use_absolute_poses``), ``/tf`` and ``/tf_static`` (tf2_msgs/TFMessage).
@@ -136,6 +137,10 @@ PARAMS = (
           '"" = the directory of save_path as given at start-up; "/" = anywhere. A save_path '
           'outside it, with a ".." component (unless it is the start-up value) or a bad NAME is '
           'refused', read_only=True),
+    Param('scan_queue_depth', 20, 'scans the scan subscription holds while the node is busy '
+          '(history depth of its sensor-data QoS, best effort); a stall of up to this many laser '
+          'periods (a loop closure, a re-render) loses no scan, and older ones are dropped and '
+          'counted as scan_missed', min=1, max=1000, read_only=True),
     Param('robot_pose_period', 0.1, 'seconds of odometry time between semantic_map/robot_pose '
           'messages (0: one per odometry message)', min=0.0, max=60.0, read_only=True),
     Param('label_markers_max', 50000, 'most cubes in semantic_map/labels (every n-th cell '
@@ -251,7 +256,14 @@ class SemanticMapperNode(ManagedNode):
             if self.params['laser_mount_source'] == 'config' else None
         self._mount_waiting_since: float | None = None
         self._held_scans: deque[LaserScan2D] = deque()
-        self.create_subscription(LaserScan, 'scan', self._on_scan, qos_profile_sensor_data)
+        # sensor-data QoS (best effort, volatile: any laser driver's publisher matches) but a
+        # deeper history than its 5: the mapper integrates every scan, so a burst of busy time
+        # should delay scans rather than drop them
+        scan_qos = QoSProfile(depth=self.params['scan_queue_depth'],
+                              reliability=qos_profile_sensor_data.reliability,
+                              durability=qos_profile_sensor_data.durability,
+                              history=qos_profile_sensor_data.history)
+        self.create_subscription(LaserScan, 'scan', self._on_scan, scan_qos)
         if self.params['odom_source'] != 'tf':
             self.create_subscription(Odometry, 'odom', self._on_odom, QoSProfile(depth=100))
         self.create_subscription(PlacePosterior, 'place_posterior', self._on_posterior,
@@ -411,8 +423,9 @@ class SemanticMapperNode(ManagedNode):
             period = self._scan_gaps.period_ns(stated)
             self.health.reject('scan_missed', f'{missing} scan(s) never arrived before the one '
                                f'stamped {stamp_ns / 1e9:.3f} s (laser period '
-                               f'{period / 1e6:.1f} ms): the node was busy, the transport '
-                               'dropped them or the stream is throttled', n=missing)
+                               f'{period / 1e6:.1f} ms): the node was busy for longer than '
+                               'its scan_queue_depth lasts, the transport dropped them or the '
+                               'stream is throttled', n=missing)
         try:
             scan = scan_from_msg(msg)
         except MessageError as exc:
