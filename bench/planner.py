@@ -152,11 +152,13 @@ def main() -> int:
 
     with tempfile.TemporaryDirectory() as cache:
         compile_s = fresh_process_first_plan(cache)
-        cached_s = fresh_process_first_plan(cache)
+        # the median of three processes: one start-up on a shared machine is mostly its noise
+        cached = sorted(fresh_process_first_plan(cache) for _ in range(3))
     bench.add('first plans, fresh process, no numba cache (import + compile)', compile_s, 's',
               note='once per installation: numba caches the machine code')
-    bench.add('first plans, fresh process, numba cache present (import + load)', cached_s, 's',
-              target='<= 1', note='make setup fills the cache (python -m semantic_nav.warmup)')
+    bench.add('first plans, fresh process, numba cache present (import + load)', cached[1], 's',
+              target='<= 1', note=f'median of 3 processes ({cached[0]:.3f}-{cached[2]:.3f} s); '
+              'make setup fills the cache (python -m semantic_nav.warmup)')
 
     smap, profile = random_map()
     inflation = load_cost_config().inflation

@@ -39,8 +39,14 @@ class ConfigError(ValueError):
         super().__init__(f'{where}: {problem}')
 
 
-class _StrictLoader(yaml.SafeLoader):
-    """SafeLoader that refuses duplicate mapping keys (PyYAML silently keeps the last one)."""
+# libyaml's scanner and parser (PyYAML's C extension, in every PyYAML wheel) read a config
+# ten times faster than the pure-Python ones; the constructors, and so the safety, are the same
+_SafeBase = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
+class _StrictLoader(_SafeBase):
+    """SafeLoader (libyaml's when PyYAML has it) that refuses duplicate mapping keys (PyYAML
+    silently keeps the last one)."""
 
 
 def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False):
