@@ -219,3 +219,38 @@ def test_a_bag_without_message_definitions_reads_with_the_registered_one(tmp_pat
         assert source.reader.connections[0].msgdef.data == ''
         (role, _, msg), = source.messages(['posterior'])
     assert role == 'posterior' and convert.posterior(msg) == SENT
+
+
+def test_the_node_replay_converts_recorded_joint_states():
+    """``replay --ros`` plays a recorded JointState posterior as a PlacePosterior (raw CDR in);
+    one that is no posterior still becomes a PlacePosterior, which the mapper refuses and
+    counts, instead of the player failing."""
+    from rclpy.serialization import serialize_message
+
+    from semantic_nav.ros.replay_nodes import _posterior_converter
+    from semantic_perception.ros.conversions import stamp_to_ns
+
+    def stamp_ns(msg):
+        return stamp_to_ns(msg.header.stamp)
+
+    cls, convert = _posterior_converter()
+    assert cls is PlacePosteriorMsg
+    out = convert(serialize_message(posterior_to_joint_state(SENT)), 'sensor_msgs/msg/JointState')
+    assert isinstance(out, PlacePosteriorMsg)
+    back = posterior_from_msg(out)
+    assert back.labels == LABELS and back.stamp_ns == SENT.stamp_ns
+    np.testing.assert_array_equal(back.probabilities, SENT.probabilities)
+    np.testing.assert_array_equal(back.likelihood, SENT.likelihood)
+    # a robot arm's joint states on the posterior topic: passed on, refused by the reader
+    arm = JointState(name=['shoulder', 'elbow'], position=[0.1])     # two names, one value
+    out = convert(serialize_message(arm), 'sensor_msgs/msg/JointState')
+    with pytest.raises(PosteriorError):
+        posterior_from_msg(out)
+    # one the conversion itself refuses (velocities): an empty message with the header
+    moving = _legacy(velocity=[0.0])
+    moving.header.frame_id = 'arm'
+    out = convert(serialize_message(moving), 'sensor_msgs/msg/JointState')
+    assert isinstance(out, PlacePosteriorMsg) and len(out.labels) == 0
+    assert (out.header.frame_id, stamp_ns(out)) == ('arm', SENT.stamp_ns)
+    with pytest.raises(PosteriorError):
+        posterior_from_msg(out)
