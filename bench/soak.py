@@ -52,7 +52,7 @@ class _Garbage:
     def posterior(self):
         from semantic_perception.ros.conversions import PLACE_POSTERIOR_MSG
         r = self.rng
-        names = list(r.choice([*OFFICE, 'sauna', ''], size=r.integers(0, 8)))
+        names = [str(n) for n in r.choice([*OFFICE, 'sauna', ''], size=r.integers(0, 8))]
         msg = PLACE_POSTERIOR_MSG(labels=names)
         msg.header.stamp = _stamp(r.integers(0, 2**62))
         n = int(r.choice([len(names), r.integers(0, 9)]))
@@ -93,7 +93,7 @@ class _Garbage:
         out = []
         for _ in range(int(r.integers(1, 4))):
             t = pose2d_transform_msg('odom', 'base_link', 0, Pose2D())
-            t.header.frame_id, t.child_frame_id = r.choice(frames), r.choice(frames)
+            t.header.frame_id, t.child_frame_id = str(r.choice(frames)), str(r.choice(frames))
             t.header.stamp = _stamp(r.integers(0, 2**62))
             t.transform.translation.x = _garbage_number(r)
             t.transform.rotation.w = _garbage_number(r)
