@@ -47,6 +47,7 @@ the running node and its ``/tf`` broadcasts.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import sys
@@ -259,10 +260,8 @@ class SemanticMapperNode(ManagedNode):
         # sensor-data QoS (best effort, volatile: any laser driver's publisher matches) but a
         # deeper history than its 5: the mapper integrates every scan, so a burst of busy time
         # should delay scans rather than drop them
-        scan_qos = QoSProfile(depth=self.params['scan_queue_depth'],
-                              reliability=qos_profile_sensor_data.reliability,
-                              durability=qos_profile_sensor_data.durability,
-                              history=qos_profile_sensor_data.history)
+        scan_qos = copy.copy(qos_profile_sensor_data)
+        scan_qos.depth = self.params['scan_queue_depth']
         self.create_subscription(LaserScan, 'scan', self._on_scan, scan_qos)
         if self.params['odom_source'] != 'tf':
             self.create_subscription(Odometry, 'odom', self._on_odom, QoSProfile(depth=100))
