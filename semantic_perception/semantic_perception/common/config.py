@@ -40,7 +40,7 @@ class ConfigError(ValueError):
 
 
 # libyaml's scanner and parser (PyYAML's C extension, in every PyYAML wheel) read a config
-# ten times faster than the pure-Python ones; the constructors, and so the safety, are the same
+# much faster than the pure-Python ones; the constructors, and so the safety, are the same
 _SafeBase = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
